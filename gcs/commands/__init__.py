@@ -1,0 +1,1 @@
+"""Sub-commands of the ``gcs`` command line, one module per command."""

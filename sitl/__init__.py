@@ -1,0 +1,2 @@
+"""An ArduPilot-compatible MAVLink simulator (copter, plane, rover) and a launcher for real
+ArduPilot SITL binaries.  ``python -m sitl --help``."""
