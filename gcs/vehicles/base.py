@@ -1,0 +1,102 @@
+"""The one small vehicle protocol the station talks to, and the telemetry it gets back.
+
+Everything the station knows about a vehicle arrives as :class:`Telemetry`; everything it asks of
+one goes through :class:`Vehicle`.  The MAVSDK driver (built-in simulator, real ArduPilot SITL,
+hardware) and any in-process simulated vehicle implement the same protocol.  Positions are in the
+mission's local frame (:class:`gcs.geo.EnuPoint`); drivers convert to and from WGS84 at their edge.
+Failures are raised as :class:`gcs.errors.VehicleError` subclasses.
+"""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator, Sequence
+from dataclasses import dataclass
+from enum import StrEnum
+from typing import Protocol, runtime_checkable
+
+from gcs.geo import EnuPoint
+
+
+class VehicleKind(StrEnum):
+    COPTER = "copter"
+    PLANE = "plane"
+    ROVER = "rover"
+
+
+@dataclass(frozen=True)
+class Telemetry:
+    """One snapshot of a vehicle, in the mission's local frame."""
+
+    vehicle_id: str
+    kind: VehicleKind
+    time_s: float  # the vehicle's own clock (seconds since its boot): the station's time source
+    position: EnuPoint
+    velocity_enu_m_s: tuple[float, float, float]
+    heading_rad: float  # counter-clockwise from east
+    armed: bool
+    in_air: bool
+    mode: str  # the firmware's flight mode name, e.g. "GUIDED", "AUTO", "RTL"
+    link_ok: bool
+    battery_remaining_frac: float | None = None  # 0..1, as the vehicle reports it
+    energy_used_wh: float | None = None  # consumed energy the vehicle reports (None if unknown)
+    mission_item: int | None = None  # current mission item (rovers)
+
+
+@dataclass(frozen=True)
+class PositionVelocitySetpoint:
+    """Fly through ``position`` with feed-forward velocity (copters: offboard pos+vel)."""
+
+    position: EnuPoint
+    velocity_enu_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    heading_rad: float | None = None
+
+
+@dataclass(frozen=True)
+class LoiterSetpoint:
+    """Circle ``center`` at ``radius_m`` (planes: GUIDED loiter via DO_REPOSITION)."""
+
+    center: EnuPoint
+    radius_m: float
+    clockwise: bool
+    speed_m_s: float | None = None
+
+
+Setpoint = PositionVelocitySetpoint | LoiterSetpoint
+
+
+@runtime_checkable
+class Vehicle(Protocol):
+    """A vehicle the station can command.  All methods raise ``VehicleError`` on failure."""
+
+    @property
+    def vehicle_id(self) -> str: ...
+
+    @property
+    def kind(self) -> VehicleKind: ...
+
+    async def connect(self, timeout_s: float) -> None:
+        """Wait until the vehicle is discovered and healthy enough to arm."""
+
+    async def arm(self) -> None: ...
+
+    async def takeoff(self, altitude_m: float) -> None:
+        """Take off to ``altitude_m`` above home and return once airborne (no-op for rovers)."""
+
+    async def follow(self, setpoint: Setpoint) -> None:
+        """Send one guidance setpoint; the caller sends them at a steady rate."""
+
+    async def upload_mission(self, waypoints: Sequence[EnuPoint], speed_m_s: float) -> None:
+        """Replace the vehicle's mission with ``waypoints`` (may be called while it drives)."""
+
+    async def start_mission(self) -> None: ...
+
+    async def hold(self) -> None:
+        """Stop where it is (rover HOLD, copter BRAKE/LOITER, plane loiter)."""
+
+    async def return_to_launch(self) -> None: ...
+
+    def telemetry(self) -> AsyncIterator[Telemetry]:
+        """Snapshots as they arrive, until :meth:`aclose`."""
+        ...
+
+    async def aclose(self) -> None: ...
