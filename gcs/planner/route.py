@@ -1,0 +1,244 @@
+"""The convoy's route (assumption A2): a polyline of waypoints followed at a constant speed Vg.
+
+Positions are local east-north metres; arc length ``s`` (m) is measured from the first
+waypoint.  The convoy is a point moving along the route, ``s(t) = s0 + Vg t``, and it stops at
+the route's end (``s`` is clamped to ``[0, length_m]``).
+
+Also here:
+
+* :func:`threats_ahead` (A1/A2): the at most ``M`` threats closest ahead of the convoy within
+  the detection distance ``D``, ordered along the route;
+* :func:`intercept_times_s`: the earliest time at which a UAV flying straight at speed ``Va``
+  meets the moving convoy (an exact per-segment solution, not a straight-line guess).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def _points(name: str, value: npt.ArrayLike) -> FloatArray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 1 and arr.shape == (2,):
+        arr = arr.reshape(1, 2)
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise ValueError(f"{name} must be an array of (x_m, y_m) points.")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must contain only finite coordinates.")
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class Route:
+    """A polyline route; build it with :meth:`from_waypoints`.
+
+    ``waypoints_m`` is ``(K, 2)``; ``cumulative_m[k]`` is the arc length at waypoint ``k``.
+    """
+
+    waypoints_m: FloatArray
+    cumulative_m: FloatArray
+
+    @classmethod
+    def from_waypoints(cls, waypoints_m: npt.ArrayLike) -> Route:
+        """Validate ``(K >= 2, 2)`` finite waypoints without repeated consecutive points."""
+        pts = _points("waypoints_m", waypoints_m)
+        if pts.shape[0] < 2:
+            raise ValueError("A route needs at least two waypoints.")
+        seg = np.hypot(*np.diff(pts, axis=0).T)
+        if np.any(seg <= 1e-9 * max(1.0, float(np.max(np.abs(pts))))):
+            raise ValueError("A route must not repeat a waypoint twice in a row.")
+        cum = np.concatenate(([0.0], np.cumsum(seg)))
+        pts = pts.copy()
+        pts.setflags(write=False)
+        cum.setflags(write=False)
+        return cls(pts, cum)
+
+    @property
+    def length_m(self) -> float:
+        """Total arc length of the route."""
+        return float(self.cumulative_m[-1])
+
+    def _segment_index(self, s: FloatArray) -> npt.NDArray[np.intp]:
+        idx = np.searchsorted(self.cumulative_m, s, side="right") - 1
+        return np.clip(idx, 0, self.waypoints_m.shape[0] - 2)
+
+    def point_at(self, arc_m: npt.ArrayLike) -> FloatArray:
+        """Point(s) at arc length(s) ``arc_m`` (clamped to the route); shape ``(..., 2)``."""
+        s = np.clip(np.asarray(arc_m, dtype=np.float64), 0.0, self.length_m)
+        k = self._segment_index(s)
+        a = self.waypoints_m[k]
+        b = self.waypoints_m[k + 1]
+        seg_len = self.cumulative_m[k + 1] - self.cumulative_m[k]
+        frac = ((s - self.cumulative_m[k]) / seg_len)[..., None]
+        out: FloatArray = a + frac * (b - a)
+        return out
+
+    def heading_at(self, arc_m: npt.ArrayLike) -> FloatArray:
+        """Heading (rad CCW from east) of the segment at arc length(s) ``arc_m``."""
+        s = np.clip(np.asarray(arc_m, dtype=np.float64), 0.0, self.length_m)
+        d = np.diff(self.waypoints_m, axis=0)[self._segment_index(s)]
+        out: FloatArray = np.arctan2(d[..., 1], d[..., 0])
+        return out
+
+    def project(self, points_m: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Closest route point of each point: ``(arc_length_m, distance_m)``, each ``(n,)``.
+
+        Ties (equally close segments) go to the smallest arc length.
+        """
+        p = _points("points_m", points_m)
+        a = self.waypoints_m[:-1]
+        d = np.diff(self.waypoints_m, axis=0)
+        seg_len = np.diff(self.cumulative_m)
+        rel = p[:, None, :] - a[None, :, :]
+        t = np.clip(np.einsum("nkj,kj->nk", rel, d) / seg_len**2, 0.0, 1.0)
+        closest = a[None, :, :] + t[..., None] * d[None, :, :]
+        dist = np.hypot(*(p[:, None, :] - closest).transpose(2, 0, 1))
+        best = np.argmin(dist, axis=1)
+        rows = np.arange(p.shape[0])
+        arc = self.cumulative_m[best] + t[rows, best] * seg_len[best]
+        return arc, dist[rows, best]
+
+    def convoy_arc_m(
+        self, start_arc_m: float, speed_m_s: float, time_s: npt.ArrayLike
+    ) -> FloatArray:
+        """Convoy arc length at time(s) ``time_s`` from ``start_arc_m``; it stops at the end."""
+        t = np.asarray(time_s, dtype=np.float64)
+        out: FloatArray = np.clip(start_arc_m + speed_m_s * t, 0.0, self.length_m)
+        return out
+
+    def convoy_position(
+        self, start_arc_m: float, speed_m_s: float, time_s: npt.ArrayLike
+    ) -> FloatArray:
+        """Convoy position(s) at time(s) ``time_s`` (shape ``(..., 2)``)."""
+        return self.point_at(self.convoy_arc_m(start_arc_m, speed_m_s, time_s))
+
+    def sub_route(self, from_arc_m: float, to_arc_m: float | None = None) -> Route:
+        """The part of the route between two arc lengths (default: to the end)."""
+        end = self.length_m if to_arc_m is None else min(to_arc_m, self.length_m)
+        start = max(0.0, from_arc_m)
+        if not end - start > 1e-9:
+            raise ValueError("A sub-route needs a positive length inside the route.")
+        inner = (self.cumulative_m > start) & (self.cumulative_m < end)
+        pts = np.vstack([self.point_at(start), self.waypoints_m[inner], self.point_at(end)])
+        keep = np.concatenate(([True], np.hypot(*np.diff(pts, axis=0).T) > 1e-9))
+        return Route.from_waypoints(pts[keep])
+
+
+@dataclass(frozen=True)
+class ThreatAhead:
+    """A known threat ahead of the convoy.
+
+    ``index`` is the threat's position in the caller's list; ``arc_m`` its along-route point;
+    ``ahead_m`` the along-route distance from the convoy; ``offset_m`` its distance from the route.
+    """
+
+    index: int
+    x_m: float
+    y_m: float
+    arc_m: float
+    ahead_m: float
+    offset_m: float
+
+
+def threats_ahead(
+    route: Route,
+    threats_m: npt.ArrayLike,
+    convoy_arc_m: float,
+    detection_range_m: float,
+    max_threats: int,
+    corridor_half_width_m: float = math.inf,
+) -> tuple[ThreatAhead, ...]:
+    """A1 + A2: threats with ``0 <= arc - convoy_arc <= D`` (and within the corridor), the
+    ``max_threats`` closest along the route, ordered along it (closest first)."""
+    if not (math.isfinite(detection_range_m) and detection_range_m > 0.0):
+        raise ValueError("detection_range_m must be a finite positive distance.")
+    if max_threats < 1:
+        raise ValueError("max_threats must be at least 1.")
+    if not corridor_half_width_m > 0.0:
+        raise ValueError("corridor_half_width_m must be positive.")
+    pts = np.asarray(threats_m, dtype=np.float64)
+    if pts.size == 0:
+        return ()
+    pts = _points("threats_m", pts)
+    arc, offset = route.project(pts)
+    ahead = arc - convoy_arc_m
+    ok = (ahead >= 0.0) & (ahead <= detection_range_m) & (offset <= corridor_half_width_m)
+    idx = np.flatnonzero(ok)
+    idx = idx[np.argsort(ahead[idx], kind="stable")][:max_threats]
+    return tuple(
+        ThreatAhead(
+            int(i),
+            float(pts[i, 0]),
+            float(pts[i, 1]),
+            float(arc[i]),
+            float(ahead[i]),
+            float(offset[i]),
+        )
+        for i in idx
+    )
+
+
+def _stable_positive_root(a: FloatArray, b: FloatArray, c_neg: FloatArray) -> FloatArray:
+    """Non-negative root of ``a t^2 + b t - c_neg = 0`` with ``a > 0``, ``c_neg >= 0``."""
+    disc = np.sqrt(b * b + 4.0 * a * c_neg)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        big = np.where(b > 0.0, 2.0 * c_neg / (b + disc), (disc - b) / (2.0 * a))
+    out: FloatArray = np.where(c_neg <= 0.0, 0.0, big)
+    return out
+
+
+def intercept_times_s(
+    route: Route,
+    starts_m: npt.ArrayLike,
+    convoy_arc_m: npt.ArrayLike,
+    convoy_speed_m_s: float,
+    uav_speed_m_s: float,
+) -> FloatArray:
+    """Earliest ``t >= 0`` with ``|p - route(s0 + Vg t)| <= Va t`` for each start point ``p``.
+
+    ``convoy_arc_m`` is the convoy's arc length when the UAV starts (one value or one per start).
+    Requires ``0 <= Vg < Va``.  Because the convoy moves at most ``Vg`` per second the gap
+    ``|p - c(t)| - Va t`` is strictly decreasing, so the root is unique: find the route segment
+    on which it changes sign and solve that segment's quadratic exactly; after the route's end
+    the convoy waits at the last waypoint.
+    """
+    if not (math.isfinite(uav_speed_m_s) and uav_speed_m_s > 0.0):
+        raise ValueError("uav_speed_m_s must be a finite positive speed.")
+    if not (math.isfinite(convoy_speed_m_s) and 0.0 <= convoy_speed_m_s < uav_speed_m_s):
+        raise ValueError("convoy_speed_m_s must be finite, non-negative and below the UAV speed.")
+    p = _points("starts_m", starts_m)
+    s0 = np.broadcast_to(
+        np.clip(np.asarray(convoy_arc_m, dtype=np.float64), 0.0, route.length_m), (p.shape[0],)
+    )
+    va, vg = uav_speed_m_s, convoy_speed_m_s
+    if vg == 0.0:
+        out: FloatArray = np.hypot(*(p - route.point_at(s0)).T) / va
+        return out
+    cum = route.cumulative_m
+    wps = route.waypoints_m
+    # Gap at t = 0 and at the times the convoy reaches each later waypoint (n, K).
+    t_k = np.maximum((cum[None, :] - s0[:, None]) / vg, 0.0)
+    gap_k = np.hypot(*(p[:, None, :] - wps[None, :, :]).transpose(2, 0, 1)) - va * t_k
+    gap_k = np.where(cum[None, :] > s0[:, None], gap_k, np.inf)
+    gap0 = np.hypot(*(p - route.point_at(s0)).T)
+    met_at = np.argmax(gap_k <= 0.0, axis=1)
+    met = np.take_along_axis(gap_k, met_at[:, None], axis=1)[:, 0] <= 0.0
+    # Segment in which the sign changes: the one ending at waypoint met_at.
+    seg = np.clip(met_at - 1, 0, wps.shape[0] - 2)
+    a = wps[seg]
+    d = wps[seg + 1] - a
+    u = d / np.hypot(d[:, 0], d[:, 1])[:, None]
+    q = p - (a + u * (s0 - cum[seg])[:, None])
+    uq = np.einsum("nj,nj->n", u, q)
+    t_seg = _stable_positive_root(
+        np.full(p.shape[0], va * va - vg * vg), 2.0 * vg * uq, np.einsum("nj,nj->n", q, q)
+    )
+    t_end = np.hypot(*(p - wps[-1]).T) / va  # convoy already waiting at the end
+    out = np.where(met, t_seg, t_end)
+    return np.where(gap0 <= 0.0, 0.0, out)
