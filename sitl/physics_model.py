@@ -105,7 +105,7 @@ class PlaneParams:
         _require_positive(self)
         if not self.airspeed_min_m_s <= self.airspeed_cruise_m_s <= self.airspeed_max_m_s:
             raise ValueError(
-                "PlaneParams needs airspeed_min_m_s <= airspeed_cruise_m_s <= airspeed_max_m_s"
+                "PlaneParams airspeeds must satisfy min <= cruise <= max (airspeed_*_m_s)"
             )
         if not self.airspeed_min_m_s <= self.rotate_speed_m_s <= self.airspeed_max_m_s:
             raise ValueError("PlaneParams.rotate_speed_m_s must lie in the airspeed range")
