@@ -199,7 +199,11 @@ def parked_state(x_m: float = 0.0, y_m: float = 0.0, heading_rad: float = 0.0) -
 # --- targets: what the mode layer asks the physics to do --------------------------------------
 
 
-def _require_finite(obj: object) -> None:
+def _require_finite(obj: object, *values: float) -> None:
+    """Raise ValueError naming the first non-finite number field of ``obj``; ``values`` are
+    those fields, summed first as a fast path (a finite sum means all are finite)."""
+    if math.isfinite(sum(values)):
+        return
     for f in fields(obj):  # type: ignore[arg-type]
         value = getattr(obj, f.name)
         if isinstance(value, float | int) and not isinstance(value, bool) and not math.isfinite(
@@ -228,7 +232,7 @@ class Hold:
     alt_m: float
 
     def __post_init__(self) -> None:
-        _require_finite(self)
+        _require_finite(self, self.center_x_m, self.center_y_m, self.alt_m)
 
 
 @dataclass(frozen=True, slots=True)
@@ -238,7 +242,7 @@ class Takeoff:
     alt_m: float
 
     def __post_init__(self) -> None:
-        _require_finite(self)
+        _require_finite(self, self.alt_m)
 
 
 @dataclass(frozen=True, slots=True)
@@ -252,7 +256,8 @@ class GoTo:
     yaw_rad: float | None = None  # copter only; None: face the direction of travel
 
     def __post_init__(self) -> None:
-        _require_finite(self)
+        _require_finite(self, self.x_m, self.y_m, self.alt_m, self.speed_m_s or 0.0,
+                        self.yaw_rad or 0.0)
         _require_speed(self, self.speed_m_s)
 
 
@@ -267,7 +272,7 @@ class VelocityTarget:
     yaw_rad: float | None = None  # copter only
 
     def __post_init__(self) -> None:
-        _require_finite(self)
+        _require_finite(self, self.ve_m_s, self.vn_m_s, self.vu_m_s, self.yaw_rad or 0.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -283,7 +288,8 @@ class PosVelTarget:
     yaw_rad: float | None = None  # copter only
 
     def __post_init__(self) -> None:
-        _require_finite(self)
+        _require_finite(self, self.x_m, self.y_m, self.alt_m, self.ve_m_s, self.vn_m_s,
+                        self.vu_m_s, self.yaw_rad or 0.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -299,7 +305,8 @@ class Loiter:
     speed_m_s: float | None = None
 
     def __post_init__(self) -> None:
-        _require_finite(self)
+        _require_finite(self, self.cx_m, self.cy_m, self.alt_m, self.radius_m,
+                        self.speed_m_s or 0.0)
         _require_speed(self, self.speed_m_s)
         if self.radius_m < 0.0:
             raise ValueError(f"Loiter.radius_m is {self.radius_m}; it must be >= 0")
