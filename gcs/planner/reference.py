@@ -106,23 +106,46 @@ def _circular(values: FloatArray, period: float) -> FloatArray:
     return wrapped
 
 
+def _matching(allowed: NDArray[np.bool_]) -> list[int] | None:
+    """A matching of every row to a distinct allowed column (Kuhn's augmenting paths)."""
+    rows, cols = allowed.shape
+    owner = [-1] * cols
+
+    def augment(i: int, seen: list[bool]) -> bool:
+        for j in range(cols):
+            if allowed[i, j] and not seen[j]:
+                seen[j] = True
+                if owner[j] < 0 or augment(owner[j], seen):
+                    owner[j] = i
+                    return True
+        return False
+
+    for i in range(rows):
+        if not augment(i, [False] * cols):
+            return None
+    slot_of = [-1] * rows
+    for j, i in enumerate(owner):
+        if i >= 0:
+            slot_of[i] = j
+    return slot_of
+
+
 def _assign(kept: FloatArray, slots: FloatArray, period: float) -> tuple[float, list[int]]:
-    """Greedy bottleneck assignment of kept offsets to distinct slots: (largest shift, slots)."""
+    """Bottleneck assignment of kept offsets to distinct slots: (largest shift, slot of each)."""
     cost = np.abs(_circular(slots[None, :] - kept[:, None], period))
-    order = np.argsort(cost, axis=None, kind="stable")
-    slot_of = [-1] * kept.size
-    used: set[int] = set()
-    worst = 0.0
-    for flat in order:
-        i, j = divmod(int(flat), slots.size)
-        if slot_of[i] >= 0 or j in used:
-            continue
-        slot_of[i] = j
-        used.add(j)
-        worst = max(worst, float(cost[i, j]))
-        if len(used) == kept.size:
-            break
-    return worst, slot_of
+    levels = np.unique(cost)
+    low = int(np.searchsorted(levels, cost.min(axis=1).max()))  # no shift can beat this
+    high = levels.size - 1  # the full cost matrix always admits a matching
+    best = _matching(cost <= levels[high])
+    while low < high:
+        mid = (low + high) // 2
+        found = _matching(cost <= levels[mid])
+        if found is None:
+            low = mid + 1
+        else:
+            high, best = mid, found
+    assert best is not None
+    return float(levels[high]), best
 
 
 def rephase_offsets(
@@ -132,8 +155,9 @@ def rephase_offsets(
 
     Returns ``(offsets, slot_of_kept)``: ``offsets`` are ``n_uavs`` values spaced
     ``period_s / n_uavs`` (mod ``period_s``); kept UAV ``i`` takes ``offsets[slot_of_kept[i]]``.
-    The comb's rotation is chosen among the kept offsets' residues (and their mean residue) to
-    minimise the largest circular shift of a kept UAV.
+    The comb's rotation is searched on a grid of ``period / (n * clip(2048 // n, 8, 256))``
+    (plus up to 16 of the kept offsets' residues); for each rotation the kept UAVs get the slots
+    that minimise the largest circular shift (a bottleneck assignment); the best rotation wins.
     """
     n = team_size("n_uavs", n_uavs)
     period = positive("period_s", period_s)
@@ -145,13 +169,10 @@ def rephase_offsets(
     if kept.size == 0:
         return tuple(float(v) for v in base), ()
     residues = np.mod(kept, spacing)
-    angles = residues * (2.0 * np.pi / spacing)
-    mean_residue = np.mod(
-        np.arctan2(np.sin(angles).mean(), np.cos(angles).mean()) * spacing / (2.0 * np.pi),
-        spacing,
-    )
+    grid = int(np.clip(2048 // n, 8, 256))  # finer for small teams; bounded work for large ones
+    rotations = [*residues[:16].tolist(), *(np.arange(grid) * (spacing / grid)).tolist()]
     best: tuple[float, FloatArray, list[int]] | None = None
-    for rotation in [*residues.tolist(), float(mean_residue)]:
+    for rotation in rotations:
         slots = np.mod(base + rotation, period)
         worst, slot_of = _assign(kept, slots, period)
         if best is None or worst < best[0] - 1e-12 * period:
