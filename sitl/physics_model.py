@@ -171,7 +171,12 @@ VehicleParams = CopterParams | PlaneParams | RoverParams
 
 @dataclass(frozen=True, slots=True)
 class State:
-    """A vehicle's kinematic state and its integrated energy use."""
+    """A vehicle's kinematic state and its integrated energy use.
+
+    ``heading_rad`` is counter-clockwise from east (not a compass yaw); ``roll_rad`` and
+    ``pitch_rad`` use ArduPilot's ATTITUDE signs: roll > 0 right wing down (a plane turns
+    clockwise), pitch > 0 nose up.
+    """
 
     x_m: float
     y_m: float

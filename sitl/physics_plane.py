@@ -1,6 +1,7 @@
 """Fixed-wing physics: the chapter's Dubins vehicle with a roll axis and an airspeed loop.
 
-In the air the plane flies coordinated turns: its turn rate is ``g tan(roll) / v``; the roll
+In the air the plane flies coordinated turns: its turn rate is ``g tan(roll) / v`` (clockwise
+for a positive roll, right wing down, as in ArduPilot's ATTITUDE); the roll
 follows the guidance's command at no more than ``roll_rate_deg_s`` and never beyond
 ``bank_max_deg``, so every turn has a radius >= ``v^2 / (g tan(bank_max))``.  The airspeed moves
 toward its target at ``accel_m_s2`` and is clamped to ``[airspeed_min, airspeed_max]`` whenever
@@ -84,8 +85,8 @@ def _course_loiter(p: PlaneParams, s: State, cx: float, cy: float, radius_m: flo
     r = loiter_radius_flown_m(p, radius_m, max(v, speed_goal))
     rx, ry = s.x_m - cx, s.y_m - cy
     dist = math.hypot(rx, ry)
-    if dist < MIN_GUIDANCE_DIST_M:
-        dist, rx, ry = MIN_GUIDANCE_DIST_M, MIN_GUIDANCE_DIST_M, 0.0
+    if dist < MIN_GUIDANCE_DIST_M:  # on the centre: fly straight out, the field takes over
+        return 0.0
     lam = -1.0 if clockwise else 1.0
     gamma = math.atan2(ry, rx)
     k = p.loiter_field_gain
@@ -172,12 +173,13 @@ def step_plane(p: PlaneParams, s: State, t: Target, dt_s: float) -> State:
     v = clamp(v, p.airspeed_min_m_s, p.airspeed_max_m_s)
     # roll: toward the coordinated-turn bank for omega_cmd, rate and angle limited
     bank_max = math.radians(p.bank_max_deg)
-    roll_cmd = clamp(math.atan(v * omega_cmd / GRAVITY_M_S2), -bank_max, bank_max)
+    # (roll > 0 is right wing down, ArduPilot's sign: a clockwise turn, omega < 0)
+    roll_cmd = clamp(math.atan(-v * omega_cmd / GRAVITY_M_S2), -bank_max, bank_max)
     roll = approach(s.roll_rad, roll_cmd, math.radians(p.roll_rate_deg_s) * dt_s)
     roll = clamp(roll, -bank_max, bank_max)
     mean_roll = 0.5 * (s.roll_rad + roll)
     mean_v = 0.5 * (s.airspeed_m_s + v)
-    turn_rate = GRAVITY_M_S2 * math.tan(mean_roll) / mean_v
+    turn_rate = -GRAVITY_M_S2 * math.tan(mean_roll) / mean_v
     heading_mid = s.heading_rad + 0.5 * turn_rate * dt_s
     heading = wrap_pi(s.heading_rad + turn_rate * dt_s)
     x = s.x_m + mean_v * math.cos(heading_mid) * dt_s

@@ -198,3 +198,12 @@ def test_motors_off_in_the_air_falls_to_the_ground() -> None:
     states = run(hovering(alt_m=50.0), Idle(), 0.02, 10.0)
     assert states[-1].on_ground and states[-1].alt_m == 0.0
     assert min(s.vu_m_s for s in states) < -PARAMS.descent_m_s  # a fall, not a descent
+
+
+def test_attitude_follows_the_acceleration() -> None:
+    """Nose down to accelerate forward, bank into a sideways acceleration: tan = a / g."""
+    forward = step(PARAMS, hovering(), VelocityTarget(10.0, 0.0, 0.0, yaw_rad=0.0), 0.02)
+    assert forward.pitch_rad == pytest.approx(-math.atan(PARAMS.max_accel_m_s2 / 9.80665))
+    assert forward.roll_rad == pytest.approx(0.0)
+    left = step(PARAMS, hovering(), VelocityTarget(0.0, 10.0, 0.0, yaw_rad=0.0), 0.02)
+    assert left.roll_rad == pytest.approx(-math.atan(PARAMS.max_accel_m_s2 / 9.80665))

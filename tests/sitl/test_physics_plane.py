@@ -232,3 +232,22 @@ def test_change_of_speed_in_loiter_keeps_the_radius_feasible() -> None:
     radii = [math.hypot(s.x_m, s.y_m - 200.0) for s in states[-400:]]
     assert min(radii) >= r_fast
     assert max(radii) <= 1.05 * r_fast
+
+
+def test_velocity_target_sets_course_airspeed_and_climb_rate() -> None:
+    states = run(flying(heading_rad=0.0), VelocityTarget(-30.0, 30.0, 2.0), 0.05, 30.0)
+    s = states[-1]
+    assert s.heading_rad == pytest.approx(3 * math.pi / 4, abs=1e-3)
+    assert s.airspeed_m_s == PARAMS.airspeed_max_m_s  # |v| = 42 m/s is clamped to the maximum
+    assert s.vu_m_s == pytest.approx(2.0)
+    slow = run(flying(), VelocityTarget(1.0, 0.0, 0.0), 0.05, 10.0)[-1]
+    assert slow.airspeed_m_s == PARAMS.airspeed_min_m_s  # it cannot slow below stall
+
+
+@pytest.mark.parametrize("clockwise", [True, False])
+def test_roll_sign_is_right_wing_down_for_a_clockwise_turn(clockwise: bool) -> None:
+    s = run(flying(), Loiter(0.0, -100.0 if clockwise else 100.0, 100.0, 100.0, clockwise),
+            0.05, 60.0)[-1]
+    assert (s.roll_rad > 0.0) == clockwise
+    assert s.roll_rad == pytest.approx((1 if clockwise else -1) * math.atan(
+        s.airspeed_m_s**2 / (GRAVITY_M_S2 * 100.0)), rel=0.02)
