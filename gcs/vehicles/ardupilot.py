@@ -1,0 +1,352 @@
+"""How each ArduPilot firmware is flown: small strategy classes picked through a registry.
+
+The MAVSDK driver (:mod:`gcs.vehicles.mavsdk_driver`) owns the connection, the telemetry and the
+error translation; everything that differs between ArduCopter, ArduPlane and ArduRover lives here:
+
+- **ArduCopter**: take-off with MAVSDK's ``takeoff()`` (GUIDED + NAV_TAKEOFF) to a set altitude;
+  follows offboard position+velocity setpoints (MAVSDK maps GUIDED to its Offboard mode; one
+  setpoint is sent before offboard is started); a loiter setpoint becomes a circle-tracking
+  position+velocity setpoint; hold is BRAKE (17); RTL is 6.
+- **ArduPlane**: ``takeoff()`` fails on ArduPlane, so take-off sets ``TKOFF_ALT`` and switches to
+  TAKEOFF (13), then to GUIDED (15) once at altitude; a loiter setpoint is DO_CHANGE_SPEED plus
+  DO_REPOSITION with the signed loiter radius in param3 (positive clockwise), resent only when it
+  changes; a position setpoint is a reposition to that point; hold is LOITER (12); RTL is 11.
+  A plane's first arm right after it reports healthy can be refused, so arming retries.
+- **ArduRover**: no take-off; missions through MissionRaw (item 0 is home, a DO_CHANGE_SPEED,
+  then the waypoints) that may be replaced while driving; a position setpoint is a GUIDED
+  reposition; hold is HOLD (4); RTL is 11.
+
+Strategies talk to the vehicle only through :class:`FirmwareLink`, so they are tested against a
+recording fake as well as against the simulator.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import ClassVar, Protocol
+
+from gcs.errors import CommandRejected
+from gcs.geo import EnuPoint, GeoPoint, LocalFrame, heading_rad_to_compass_deg
+from gcs.vehicles.base import (
+    LoiterSetpoint,
+    PositionVelocitySetpoint,
+    Setpoint,
+    Telemetry,
+    VehicleKind,
+)
+
+# MAVLink numbers used below (common.xml).
+MAV_CMD_NAV_WAYPOINT = 16
+MAV_CMD_DO_CHANGE_SPEED = 178
+MAV_CMD_DO_REPOSITION = 192
+MAV_FRAME_GLOBAL = 0  # in COMMAND_INT / MISSION_ITEM_INT: lat/lon * 1e7, altitude AMSL
+MAV_FRAME_MISSION = 2
+MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
+REPOSITION_CHANGE_MODE = 1.0  # MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+SPEED_TYPE_AIRSPEED = 0.0
+SPEED_TYPE_GROUNDSPEED = 1.0
+
+
+@dataclass(frozen=True)
+class MissionItemSpec:
+    """One MISSION_ITEM_INT, independent of MAVSDK's classes (x, y are lat/lon * 1e7)."""
+
+    seq: int
+    frame: int
+    command: int
+    param1: float = 0.0
+    param2: float = 0.0
+    param3: float = 0.0
+    param4: float = 0.0
+    x: int = 0
+    y: int = 0
+    z: float = 0.0
+    current: int = 0
+    autocontinue: int = 1
+
+
+class FirmwareLink(Protocol):
+    """What a strategy may use of one connected vehicle (implemented by the MAVSDK driver)."""
+
+    @property
+    def vehicle_id(self) -> str: ...
+
+    @property
+    def frame(self) -> LocalFrame: ...
+
+    @property
+    def latest(self) -> Telemetry | None: ...
+
+    @property
+    def home(self) -> GeoPoint | None: ...
+
+    async def set_mode(self, custom_mode: int, what: str) -> None: ...
+
+    async def command_long(self, command: int, params: Sequence[float], what: str) -> None: ...
+
+    async def command_int(
+        self, command: int, params: Sequence[float], point: GeoPoint, what: str
+    ) -> None: ...
+
+    async def set_param_float(self, name: str, value: float) -> None: ...
+
+    async def action_takeoff(self, altitude_m: float) -> None: ...
+
+    async def offboard_follow(self, setpoint: PositionVelocitySetpoint, yaw_deg: float) -> None:
+        """Send one setpoint; start Offboard (GUIDED) after it if it is not active."""
+
+    async def upload_mission_items(self, items: Sequence[MissionItemSpec]) -> None: ...
+
+    async def set_current_mission_item(self, seq: int) -> None: ...
+
+    async def start_uploaded_mission(self) -> None: ...
+
+    async def wait_until(
+        self, done: Callable[[Telemetry], bool], timeout_s: float, what: str
+    ) -> Telemetry: ...
+
+
+def altitude_above_home_m(link: FirmwareLink, snap: Telemetry) -> float:
+    home = link.home
+    home_alt_m = home.alt_m if home is not None else link.frame.origin.alt_m
+    return link.frame.origin.alt_m + snap.position.z_m - home_alt_m
+
+
+def mission_items(
+    home: GeoPoint, points: Sequence[GeoPoint], home_alt_m: float, speed_m_s: float,
+    speed_type: float,
+) -> list[MissionItemSpec]:
+    """Item 0 is ArduPilot's home placeholder, item 1 sets the speed, then the waypoints."""
+    items = [
+        MissionItemSpec(0, MAV_FRAME_GLOBAL, MAV_CMD_NAV_WAYPOINT, x=_e7(home.lat_deg),
+                        y=_e7(home.lon_deg), z=home.alt_m, current=1),
+        MissionItemSpec(1, MAV_FRAME_MISSION, MAV_CMD_DO_CHANGE_SPEED, param1=speed_type,
+                        param2=speed_m_s, param3=-1.0),
+    ]
+    for seq, point in enumerate(points, start=2):
+        items.append(MissionItemSpec(seq, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_NAV_WAYPOINT,
+                                     x=_e7(point.lat_deg), y=_e7(point.lon_deg),
+                                     z=point.alt_m - home_alt_m))
+    return items
+
+
+def _e7(deg: float) -> int:
+    return round(deg * 1e7)
+
+
+class FirmwareStrategy:
+    """The behaviour shared by the ArduPilot firmwares; subclasses override what differs."""
+
+    kind: ClassVar[VehicleKind]
+    modes: ClassVar[Mapping[int, str]]
+    hold_mode: ClassVar[int]
+    rtl_mode: ClassVar[int]
+    guided_mode: ClassVar[int]
+    auto_mode: ClassVar[int]
+    mission_speed_type: ClassVar[float] = SPEED_TYPE_GROUNDSPEED
+    arm_attempts: ClassVar[int] = 2
+    arm_backoff_s: ClassVar[float] = 1.0
+
+    def __init__(self) -> None:
+        self._last_reposition: tuple[float, float, float, float, float | None] | None = None
+
+    def mode_name(self, custom_mode: int) -> str:
+        return self.modes.get(custom_mode, f"MODE{custom_mode}")
+
+    async def takeoff(self, link: FirmwareLink, altitude_m: float, timeout_s: float) -> None:
+        raise NotImplementedError
+
+    async def follow(self, link: FirmwareLink, setpoint: Setpoint) -> None:
+        raise NotImplementedError
+
+    async def hold(self, link: FirmwareLink) -> None:
+        self._last_reposition = None
+        await link.set_mode(self.hold_mode, f"switching to {self.mode_name(self.hold_mode)}")
+
+    async def return_to_launch(self, link: FirmwareLink) -> None:
+        self._last_reposition = None
+        await link.set_mode(self.rtl_mode, "switching to RTL")
+
+    async def upload_mission(
+        self, link: FirmwareLink, waypoints: Sequence[EnuPoint], speed_m_s: float
+    ) -> None:
+        if not waypoints:
+            raise CommandRejected("a mission needs at least one waypoint; nothing was uploaded",
+                                  vehicle=link.vehicle_id)
+        if not (math.isfinite(speed_m_s) and speed_m_s > 0):
+            raise CommandRejected(f"mission speed {speed_m_s} m/s must be positive; "
+                                  "nothing was uploaded", vehicle=link.vehicle_id)
+        home = link.home
+        if home is None:
+            raise CommandRejected("the vehicle has not reported its home position yet; "
+                                  "wait for it to become healthy and upload again",
+                                  vehicle=link.vehicle_id)
+        points = [link.frame.to_geo(w) for w in waypoints]
+        items = mission_items(home, points, home.alt_m, speed_m_s, self.mission_speed_type)
+        running = link.latest is not None and link.latest.mode == self.mode_name(self.auto_mode)
+        await link.upload_mission_items(items)
+        if running:  # replaced while driving: continue along the new route from its start
+            await link.set_current_mission_item(1)
+
+    async def start_mission(self, link: FirmwareLink) -> None:
+        self._last_reposition = None
+        await link.start_uploaded_mission()
+
+    async def reposition(
+        self, link: FirmwareLink, point: EnuPoint, radius_m: float, speed_m_s: float | None,
+        speed_type: float,
+    ) -> None:
+        """DO_CHANGE_SPEED (when given) and DO_REPOSITION, resent only when something changed."""
+        snap = link.latest
+        in_guided = snap is not None and snap.mode == self.mode_name(self.guided_mode)
+        key = (point.x_m, point.y_m, point.z_m, radius_m, speed_m_s)
+        last = self._last_reposition
+        if in_guided and last is not None and _same_reposition(last, key):
+            return
+        if speed_m_s is not None and (last is None or last[4] != speed_m_s or not in_guided):
+            await link.command_long(MAV_CMD_DO_CHANGE_SPEED, (speed_type, speed_m_s, -1.0),
+                                    f"setting the speed to {speed_m_s:g} m/s")
+        await link.command_int(
+            MAV_CMD_DO_REPOSITION, (-1.0, REPOSITION_CHANGE_MODE, radius_m, math.nan),
+            link.frame.to_geo(point), "repositioning",
+        )
+        self._last_reposition = key
+
+    async def wait_altitude(
+        self, link: FirmwareLink, altitude_m: float, timeout_s: float
+    ) -> None:
+        target_m = altitude_m - max(0.5, 0.05 * altitude_m)
+        await link.wait_until(lambda s: altitude_above_home_m(link, s) >= target_m, timeout_s,
+                              f"climbing to {altitude_m:g} m")
+
+
+def _same_reposition(
+    a: tuple[float, float, float, float, float | None],
+    b: tuple[float, float, float, float, float | None],
+) -> bool:
+    moved_m = math.dist(a[:3], b[:3])
+    return moved_m < 1.0 and abs(a[3] - b[3]) < 0.5 and a[4] == b[4]
+
+
+class ArduCopter(FirmwareStrategy):
+    kind = VehicleKind.COPTER
+    modes: ClassVar[Mapping[int, str]] = {
+        0: "STABILIZE", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 5: "LOITER", 6: "RTL",
+        7: "CIRCLE", 9: "LAND", 16: "POSHOLD", 17: "BRAKE", 21: "SMART_RTL",
+    }
+    hold_mode, rtl_mode, guided_mode, auto_mode = 17, 6, 4, 3
+    loiter_speed_m_s = 5.0  # default speed on a loiter circle when none is given
+    loiter_lead_rad = 0.15  # how far ahead on the circle the position setpoint is placed
+
+    async def takeoff(self, link: FirmwareLink, altitude_m: float, timeout_s: float) -> None:
+        await link.action_takeoff(altitude_m)
+        await self.wait_altitude(link, altitude_m, timeout_s)
+
+    async def follow(self, link: FirmwareLink, setpoint: Setpoint) -> None:
+        if isinstance(setpoint, LoiterSetpoint):
+            snap = link.latest
+            here = snap.position if snap is not None else setpoint.center
+            setpoint = circle_setpoint(setpoint, here, self.loiter_speed_m_s,
+                                       self.loiter_lead_rad)
+        await link.offboard_follow(setpoint, self._yaw_deg(link, setpoint))
+
+    @staticmethod
+    def _yaw_deg(link: FirmwareLink, setpoint: PositionVelocitySetpoint) -> float:
+        if setpoint.heading_rad is not None:
+            return heading_rad_to_compass_deg(setpoint.heading_rad)
+        ve, vn, _ = setpoint.velocity_enu_m_s
+        if math.hypot(ve, vn) > 0.5:
+            return heading_rad_to_compass_deg(math.atan2(vn, ve))
+        snap = link.latest
+        return heading_rad_to_compass_deg(snap.heading_rad) if snap is not None else 0.0
+
+
+def circle_setpoint(
+    loiter: LoiterSetpoint, here: EnuPoint, default_speed_m_s: float, lead_rad: float
+) -> PositionVelocitySetpoint:
+    """A point a little ahead of ``here`` on the loiter circle, with the tangential velocity."""
+    angle = math.atan2(here.y_m - loiter.center.y_m, here.x_m - loiter.center.x_m)
+    sign = -1.0 if loiter.clockwise else 1.0  # counter-clockwise is positive in ENU
+    speed = loiter.speed_m_s if loiter.speed_m_s is not None else default_speed_m_s
+    lead = sign * min(lead_rad, speed / max(loiter.radius_m, 1e-6))
+    target = angle + lead
+    position = EnuPoint(loiter.center.x_m + loiter.radius_m * math.cos(target),
+                        loiter.center.y_m + loiter.radius_m * math.sin(target),
+                        loiter.center.z_m)
+    velocity = (-sign * speed * math.sin(target), sign * speed * math.cos(target), 0.0)
+    return PositionVelocitySetpoint(position, velocity)
+
+
+class ArduPlane(FirmwareStrategy):
+    kind = VehicleKind.PLANE
+    modes: ClassVar[Mapping[int, str]] = {
+        0: "MANUAL", 5: "FBWA", 10: "AUTO", 11: "RTL", 12: "LOITER", 13: "TAKEOFF",
+        15: "GUIDED",
+    }
+    hold_mode, rtl_mode, guided_mode, auto_mode = 12, 11, 15, 10
+    takeoff_mode = 13
+    mission_speed_type = SPEED_TYPE_AIRSPEED
+    arm_attempts = 6
+    arm_backoff_s = 1.0
+
+    async def takeoff(self, link: FirmwareLink, altitude_m: float, timeout_s: float) -> None:
+        self._last_reposition = None
+        await link.set_param_float("TKOFF_ALT", altitude_m)
+        await link.set_mode(self.takeoff_mode, "switching to TAKEOFF")
+        await self.wait_altitude(link, altitude_m, timeout_s)
+        await link.set_mode(self.guided_mode, "switching to GUIDED after take-off")
+
+    async def follow(self, link: FirmwareLink, setpoint: Setpoint) -> None:
+        if isinstance(setpoint, LoiterSetpoint):
+            if not (math.isfinite(setpoint.radius_m) and setpoint.radius_m > 0):
+                raise CommandRejected(f"loiter radius {setpoint.radius_m} m must be positive",
+                                      vehicle=link.vehicle_id)
+            signed_radius_m = setpoint.radius_m if setpoint.clockwise else -setpoint.radius_m
+            await self.reposition(link, setpoint.center, signed_radius_m, setpoint.speed_m_s,
+                                  SPEED_TYPE_AIRSPEED)
+        else:  # a position setpoint for a plane: loiter there at the default radius
+            await self.reposition(link, setpoint.position, 0.0, None, SPEED_TYPE_AIRSPEED)
+
+
+class ArduRover(FirmwareStrategy):
+    kind = VehicleKind.ROVER
+    modes: ClassVar[Mapping[int, str]] = {
+        0: "MANUAL", 4: "HOLD", 5: "LOITER", 10: "AUTO", 11: "RTL", 12: "SMART_RTL",
+        15: "GUIDED",
+    }
+    hold_mode, rtl_mode, guided_mode, auto_mode = 4, 11, 15, 10
+
+    async def takeoff(self, link: FirmwareLink, altitude_m: float, timeout_s: float) -> None:
+        return None  # a rover has nothing to take off from
+
+    async def follow(self, link: FirmwareLink, setpoint: Setpoint) -> None:
+        if isinstance(setpoint, LoiterSetpoint):  # a rover cannot circle a point: go to it
+            target, speed = setpoint.center, setpoint.speed_m_s
+        else:
+            target = setpoint.position
+            ve, vn, _ = setpoint.velocity_enu_m_s
+            speed = math.hypot(ve, vn) or None
+        ground = EnuPoint(target.x_m, target.y_m, self._ground_z_m(link))
+        await self.reposition(link, ground, 0.0, speed, SPEED_TYPE_GROUNDSPEED)
+
+    @staticmethod
+    def _ground_z_m(link: FirmwareLink) -> float:
+        home = link.home
+        return 0.0 if home is None else home.alt_m - link.frame.origin.alt_m
+
+
+STRATEGIES: dict[VehicleKind, type[FirmwareStrategy]] = {
+    VehicleKind.COPTER: ArduCopter,
+    VehicleKind.PLANE: ArduPlane,
+    VehicleKind.ROVER: ArduRover,
+}
+
+
+def strategy_for(kind: VehicleKind) -> FirmwareStrategy:
+    """A fresh strategy (it keeps per-vehicle state such as the last reposition) for ``kind``."""
+    try:
+        return STRATEGIES[kind]()
+    except KeyError:
+        raise ValueError(f"no ArduPilot strategy for vehicle kind {kind!r}") from None

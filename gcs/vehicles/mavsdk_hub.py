@@ -1,0 +1,167 @@
+"""The fleet's one ``mavsdk.asyncio.Mavsdk`` instance, its connections, and its thread pool.
+
+MAVSDK handles many systems on one instance; each vehicle gets its own connection (a TCP or UDP
+address).  Its blocking C calls run on this hub's :class:`~concurrent.futures.ThreadPoolExecutor`
+(sized for the fleet) instead of the event loop's small default pool.  MAVSDK's own log lines go
+to the ``gcs.vehicles.mavsdk`` logger instead of stdout.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import functools
+import logging
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any, TypeVar
+
+import mavsdk.asyncio as mavsdk_aio
+import mavsdk.logging as mavsdk_logging
+
+from gcs.errors import ConnectionFailed
+
+logger = logging.getLogger(__name__)
+mavsdk_logger = logging.getLogger("gcs.vehicles.mavsdk")
+T = TypeVar("T")
+
+DEFAULT_WORKERS = 64
+DISCOVERY_POLL_S = 0.1
+_LOG_LEVELS = {
+    mavsdk_logging.LogLevel.DEBUG: logging.DEBUG,
+    mavsdk_logging.LogLevel.INFO: logging.DEBUG,  # MAVSDK's INFO is chatty; keep it at DEBUG
+    mavsdk_logging.LogLevel.WARN: logging.WARNING,
+    mavsdk_logging.LogLevel.ERROR: logging.ERROR,
+}
+
+
+def _route_mavsdk_log(level: Any, message: str, file: str | None, line: int) -> bool:
+    mavsdk_logger.log(_LOG_LEVELS.get(level, logging.INFO), "%s", message)
+    return True  # suppress MAVSDK's own printing
+
+
+def normalize_url(url: str) -> str:
+    """MAVSDK 4 deprecates ``tcp://`` (a client connection): spell it ``tcpout://``."""
+    return "tcpout://" + url[len("tcp://"):] if url.startswith("tcp://") else url
+
+
+class MavsdkHub:
+    """Owns the Mavsdk instance; use ``async with MavsdkHub() as hub``."""
+
+    def __init__(self, *, max_workers: int = DEFAULT_WORKERS) -> None:
+        self._executor = ThreadPoolExecutor(max_workers, thread_name_prefix="mavsdk")
+        self._sdk: mavsdk_aio.Mavsdk | None = None
+        self._systems: dict[int, mavsdk_aio.System] = {}
+        self._connections: dict[str, Any] = {}
+        self._discovery_lock: asyncio.Lock | None = None
+
+    async def __aenter__(self) -> MavsdkHub:
+        await self.start()
+        return self
+
+    async def __aexit__(self, *exc_info: object) -> None:
+        await self.aclose()
+
+    async def start(self) -> None:
+        if self._sdk is not None:
+            return
+        mavsdk_logging.log_subscribe(_route_mavsdk_log)
+        config = mavsdk_aio.Configuration.create_with_component_type(
+            mavsdk_aio.ComponentType.GROUND_STATION)
+        self._sdk = mavsdk_aio.Mavsdk(config)
+        self._discovery_lock = asyncio.Lock()
+
+    @property
+    def sdk(self) -> mavsdk_aio.Mavsdk:
+        if self._sdk is None:
+            raise RuntimeError("the MAVSDK hub is not started: use `async with MavsdkHub()`")
+        return self._sdk
+
+    async def call(self, fn: Callable[..., T], *args: Any) -> T:
+        """Run one blocking MAVSDK call on the hub's pool."""
+        loop = asyncio.get_running_loop()
+        return await loop.run_in_executor(self._executor, functools.partial(fn, *args))
+
+    async def add_connection(self, url: str) -> None:
+        """Open a connection (``tcpout://host:port``, ``udpin://0.0.0.0:port``, ``serial://``)."""
+        url = normalize_url(url)
+        if url in self._connections:
+            return
+        try:
+            handle = await self.sdk.add_any_connection(url)
+        except mavsdk_aio.MavsdkConnectionError as exc:
+            raise ConnectionFailed(
+                f"could not open the MAVLink connection {url!r} ({exc}); check the address, "
+                "e.g. tcpout://127.0.0.1:5760 or udpin://0.0.0.0:14550") from exc
+        self._connections[url] = handle
+        logger.info("opened MAVLink connection %s", url)
+
+    async def remove_connection(self, url: str) -> None:
+        handle = self._connections.pop(normalize_url(url), None)
+        if handle is not None and self._sdk is not None:
+            await self._sdk.remove_connection(handle)
+
+    @staticmethod
+    def raw_system(system: mavsdk_aio.System) -> Any:
+        """The ctypes ``mavsdk.System`` behind an asyncio System (plugins are built on it)."""
+        return system._system
+
+    async def autopilot_ids(self) -> set[int]:
+        """System ids of every autopilot discovered so far."""
+        await self._refresh()
+        return set(self._systems)
+
+    async def wait_for_system(self, system_id: int, timeout_s: float) -> mavsdk_aio.System:
+        """The autopilot with ``system_id``; ConnectionFailed if none appears in time."""
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        while True:
+            await self._refresh()
+            system = self._systems.get(system_id)
+            if system is not None:
+                return system
+            if loop.time() >= deadline:
+                raise ConnectionFailed(
+                    f"no ArduPilot vehicle with system id {system_id} answered within "
+                    f"{timeout_s:g} s; check that it is running, its address and its SYSID_THISMAV")
+            await asyncio.sleep(DISCOVERY_POLL_S)
+
+    async def wait_for_autopilots(
+        self, count: int, timeout_s: float, exclude: set[int] | None = None
+    ) -> list[int]:
+        """Wait until ``count`` autopilots (not in ``exclude``) are known; their ids, sorted."""
+        exclude = exclude or set()
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        while True:
+            found = sorted(await self.autopilot_ids() - exclude)
+            if len(found) >= count:
+                return found[:count]
+            if loop.time() >= deadline:
+                raise ConnectionFailed(
+                    f"only {len(found)} of {count} vehicles answered within {timeout_s:g} s "
+                    f"(system ids found: {found or 'none'}); check that every vehicle is running "
+                    "and that each has its own system id")
+            await asyncio.sleep(DISCOVERY_POLL_S)
+
+    async def _refresh(self) -> None:
+        assert self._discovery_lock is not None
+        async with self._discovery_lock:
+            for system in await self.sdk.get_systems():
+                sysid = await system.get_system_id()
+                if sysid in self._systems or not await system.has_autopilot():
+                    # Every handle MAVSDK hands out must be released exactly once.
+                    self.raw_system(system).destroy()
+                    continue
+                self._systems[sysid] = system
+
+    async def aclose(self) -> None:
+        sdk, self._sdk = self._sdk, None
+        if sdk is not None:
+            for system in self._systems.values():
+                with contextlib.suppress(Exception):
+                    self.raw_system(system).destroy()
+            self._systems.clear()
+            self._connections.clear()
+            await asyncio.get_running_loop().run_in_executor(self._executor, sdk.destroy)
+        self._executor.shutdown(wait=False, cancel_futures=True)

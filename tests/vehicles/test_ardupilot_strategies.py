@@ -1,0 +1,263 @@
+"""The firmware strategies against a recording link: what each sends to fly, hold and RTL."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+
+import pytest
+
+from gcs.errors import CommandRejected, VehicleTimeout
+from gcs.geo import EnuPoint, GeoPoint, LocalFrame
+from gcs.vehicles import ardupilot
+from gcs.vehicles.ardupilot import (
+    ArduCopter,
+    ArduPlane,
+    ArduRover,
+    MissionItemSpec,
+    circle_setpoint,
+    strategy_for,
+)
+from gcs.vehicles.base import LoiterSetpoint, PositionVelocitySetpoint, Telemetry, VehicleKind
+
+FRAME = LocalFrame(GeoPoint(-35.363261, 149.165230, 584.0))
+HOME = GeoPoint(-35.363261, 149.165230, 584.0)
+
+
+def snapshot(kind: VehicleKind, mode: str, z_m: float = 0.0, **kw) -> Telemetry:
+    base = dict(vehicle_id="v", kind=kind, time_s=1.0, position=EnuPoint(0.0, 0.0, z_m),
+                velocity_enu_m_s=(0.0, 0.0, 0.0), heading_rad=0.0, armed=True, in_air=z_m > 1,
+                mode=mode, link_ok=True)
+    base.update(kw)
+    return Telemetry(**base)
+
+
+class RecordingLink:
+    """A FirmwareLink that records what a strategy asks for and plays a scripted vehicle."""
+
+    def __init__(self, latest: Telemetry | None, home: GeoPoint | None = HOME) -> None:
+        self.vehicle_id = "v"
+        self.frame = FRAME
+        self.latest = latest
+        self.home = home
+        self.calls: list[tuple] = []
+        self.after_mode: dict[int, Telemetry] = {}  # the telemetry the vehicle shows next
+
+    async def set_mode(self, custom_mode: int, what: str) -> None:
+        self.calls.append(("mode", custom_mode))
+        if custom_mode in self.after_mode:
+            self.latest = self.after_mode[custom_mode]
+
+    async def command_long(self, command: int, params: Sequence[float], what: str) -> None:
+        self.calls.append(("long", command, tuple(params)))
+
+    async def command_int(self, command: int, params: Sequence[float], point: GeoPoint,
+                          what: str) -> None:
+        self.calls.append(("int", command, tuple(params), point))
+
+    async def set_param_float(self, name: str, value: float) -> None:
+        self.calls.append(("param", name, value))
+
+    async def action_takeoff(self, altitude_m: float) -> None:
+        self.calls.append(("takeoff", altitude_m))
+        assert self.latest is not None
+        self.latest = dataclasses.replace(self.latest, position=EnuPoint(0, 0, altitude_m))
+
+    async def offboard_follow(self, setpoint: PositionVelocitySetpoint, yaw_deg: float) -> None:
+        self.calls.append(("offboard", setpoint, yaw_deg))
+
+    async def upload_mission_items(self, items: Sequence[MissionItemSpec]) -> None:
+        self.calls.append(("upload", list(items)))
+
+    async def set_current_mission_item(self, seq: int) -> None:
+        self.calls.append(("current", seq))
+
+    async def start_uploaded_mission(self) -> None:
+        self.calls.append(("start",))
+
+    async def wait_until(self, done: Callable[[Telemetry], bool], timeout_s: float,
+                         what: str) -> Telemetry:
+        if self.latest is not None and done(self.latest):
+            return self.latest
+        raise VehicleTimeout(f"{what} did not finish", vehicle="v")
+
+
+def test_registry_gives_a_fresh_strategy_per_kind() -> None:
+    assert isinstance(strategy_for(VehicleKind.COPTER), ArduCopter)
+    assert isinstance(strategy_for(VehicleKind.PLANE), ArduPlane)
+    assert isinstance(strategy_for(VehicleKind.ROVER), ArduRover)
+    assert strategy_for(VehicleKind.PLANE) is not strategy_for(VehicleKind.PLANE)
+
+
+@pytest.mark.parametrize(("strategy", "guided", "hold", "rtl", "auto"), [
+    (ArduCopter(), 4, 17, 6, 3), (ArduPlane(), 15, 12, 11, 10), (ArduRover(), 15, 4, 11, 10)])
+def test_mode_numbers_are_arduPilots(strategy, guided, hold, rtl, auto) -> None:
+    assert strategy.mode_name(guided) == "GUIDED"
+    assert strategy.mode_name(rtl) == "RTL"
+    assert strategy.mode_name(auto) == "AUTO"
+    assert (strategy.hold_mode, strategy.rtl_mode) == (hold, rtl)
+    assert strategy.mode_name(99) == "MODE99"
+
+
+async def test_copter_takes_off_with_mavsdk_takeoff_and_waits_for_altitude() -> None:
+    link = RecordingLink(snapshot(VehicleKind.COPTER, "GUIDED"))
+    await ArduCopter().takeoff(link, 12.0, timeout_s=5)
+    assert link.calls == [("takeoff", 12.0)]
+
+
+async def test_plane_takes_off_in_takeoff_mode_then_guided() -> None:
+    link = RecordingLink(snapshot(VehicleKind.PLANE, "FBWA"))
+    link.after_mode[13] = snapshot(VehicleKind.PLANE, "TAKEOFF", z_m=40.0)
+    await ArduPlane().takeoff(link, 40.0, timeout_s=5)
+    assert link.calls == [("param", "TKOFF_ALT", 40.0), ("mode", 13), ("mode", 15)]
+
+
+async def test_plane_that_never_climbs_times_out_without_switching_to_guided() -> None:
+    link = RecordingLink(snapshot(VehicleKind.PLANE, "FBWA"))
+    with pytest.raises(VehicleTimeout):
+        await ArduPlane().takeoff(link, 40.0, timeout_s=5)
+    assert ("mode", 15) not in link.calls
+
+
+async def test_plane_loiter_is_change_speed_and_reposition_with_signed_radius() -> None:
+    link = RecordingLink(snapshot(VehicleKind.PLANE, "GUIDED", z_m=50))
+    plane = ArduPlane()
+    center = EnuPoint(100.0, -50.0, 60.0)
+    await plane.follow(link, LoiterSetpoint(center, 80.0, clockwise=False, speed_m_s=18.0))
+    (_, speed_cmd, speed_params), (_, cmd, params, point) = link.calls
+    assert speed_cmd == ardupilot.MAV_CMD_DO_CHANGE_SPEED and speed_params[:2] == (0.0, 18.0)
+    assert cmd == ardupilot.MAV_CMD_DO_REPOSITION
+    assert params[1] == ardupilot.REPOSITION_CHANGE_MODE
+    assert params[2] == -80.0  # counter-clockwise is a negative radius for ArduPlane
+    back = FRAME.to_enu(point)
+    assert math.dist((back.x_m, back.y_m, back.z_m), (100.0, -50.0, 60.0)) < 0.01
+
+    link.calls.clear()  # the same loiter again is not resent while the plane is in GUIDED
+    await plane.follow(link, LoiterSetpoint(EnuPoint(100.3, -50.0, 60.0), 80.0, False, 18.0))
+    assert link.calls == []
+    await plane.follow(link, LoiterSetpoint(center, 80.0, clockwise=True, speed_m_s=18.0))
+    assert [c[0] for c in link.calls] == ["int"] and link.calls[0][2][2] == 80.0
+
+
+async def test_plane_loiter_is_resent_after_the_plane_leaves_guided() -> None:
+    link = RecordingLink(snapshot(VehicleKind.PLANE, "GUIDED", z_m=50))
+    plane = ArduPlane()
+    loiter = LoiterSetpoint(EnuPoint(0, 0, 50), 70.0, clockwise=True)
+    await plane.follow(link, loiter)
+    await plane.hold(link)
+    link.calls.clear()
+    link.latest = snapshot(VehicleKind.PLANE, "LOITER", z_m=50)
+    await plane.follow(link, loiter)
+    assert [c[0] for c in link.calls] == ["int"]
+
+
+async def test_plane_position_setpoint_becomes_a_reposition_to_that_point() -> None:
+    link = RecordingLink(snapshot(VehicleKind.PLANE, "GUIDED", z_m=50))
+    await ArduPlane().follow(link, PositionVelocitySetpoint(EnuPoint(10, 20, 50), (5, 0, 0)))
+    [(_, cmd, params, point)] = link.calls
+    assert cmd == ardupilot.MAV_CMD_DO_REPOSITION and params[2] == 0.0
+    assert FRAME.to_enu(point).distance_xy_m(EnuPoint(10, 20)) < 0.01
+
+
+async def test_plane_refuses_a_non_positive_loiter_radius_before_sending() -> None:
+    link = RecordingLink(snapshot(VehicleKind.PLANE, "GUIDED", z_m=50))
+    with pytest.raises(CommandRejected, match="radius"):
+        await ArduPlane().follow(link, LoiterSetpoint(EnuPoint(0, 0, 50), 0.0, True))
+    assert link.calls == []
+
+
+async def test_copter_follows_offboard_with_yaw_along_the_velocity() -> None:
+    link = RecordingLink(snapshot(VehicleKind.COPTER, "GUIDED", z_m=10))
+    setpoint = PositionVelocitySetpoint(EnuPoint(5, 5, 10), (0.0, 3.0, 0.0))
+    await ArduCopter().follow(link, setpoint)
+    assert link.calls == [("offboard", setpoint, 0.0)]  # moving north: compass 0
+    east = PositionVelocitySetpoint(EnuPoint(5, 5, 10), (0.0, 0.0, 0.0), heading_rad=0.0)
+    await ArduCopter().follow(link, east)
+    assert link.calls[-1][2] == 90.0
+
+
+def test_circle_setpoint_is_on_the_circle_and_tangent() -> None:
+    loiter = LoiterSetpoint(EnuPoint(10, 10, 20), 30.0, clockwise=False, speed_m_s=6.0)
+    for angle in (0.0, 1.0, 2.5, -2.0):
+        here = EnuPoint(10 + 45 * math.cos(angle), 10 + 45 * math.sin(angle), 20)
+        sp = circle_setpoint(loiter, here, 5.0, 0.15)
+        rel = (sp.position.x_m - 10, sp.position.y_m - 10)
+        assert math.hypot(*rel) == pytest.approx(30.0)
+        assert math.hypot(*sp.velocity_enu_m_s[:2]) == pytest.approx(6.0)
+        assert rel[0] * sp.velocity_enu_m_s[0] + rel[1] * sp.velocity_enu_m_s[1] == \
+            pytest.approx(0.0, abs=1e-9)
+        cross = rel[0] * sp.velocity_enu_m_s[1] - rel[1] * sp.velocity_enu_m_s[0]
+        assert cross > 0  # counter-clockwise
+        ahead = math.atan2(rel[1], rel[0]) - angle
+        assert 0 < math.remainder(ahead, math.tau) <= 0.15 + 1e-12
+    cw = circle_setpoint(dataclasses.replace(loiter, clockwise=True), EnuPoint(50, 10), 5, 0.15)
+    rel = (cw.position.x_m - 10, cw.position.y_m - 10)
+    assert rel[0] * cw.velocity_enu_m_s[1] - rel[1] * cw.velocity_enu_m_s[0] < 0
+
+
+async def test_rover_mission_has_home_placeholder_speed_then_waypoints() -> None:
+    link = RecordingLink(snapshot(VehicleKind.ROVER, "HOLD"))
+    waypoints = [EnuPoint(0, 100), EnuPoint(50, 150), EnuPoint(100, 100)]
+    await ArduRover().upload_mission(link, waypoints, speed_m_s=3.0)
+    [(tag, items)] = link.calls
+    assert tag == "upload"
+    assert [i.seq for i in items] == list(range(len(waypoints) + 2))
+    home_item, speed_item, *wp_items = items
+    assert home_item.command == ardupilot.MAV_CMD_NAV_WAYPOINT
+    assert (home_item.x, home_item.y) == (round(HOME.lat_deg * 1e7), round(HOME.lon_deg * 1e7))
+    assert speed_item.command == ardupilot.MAV_CMD_DO_CHANGE_SPEED
+    assert (speed_item.param1, speed_item.param2) == (ardupilot.SPEED_TYPE_GROUNDSPEED, 3.0)
+    for item, wp in zip(wp_items, waypoints, strict=True):
+        geo = GeoPoint(item.x / 1e7, item.y / 1e7, HOME.alt_m + item.z)
+        assert FRAME.to_enu(geo).distance_xy_m(wp) < 0.02
+        assert item.frame == ardupilot.MAV_FRAME_GLOBAL_RELATIVE_ALT
+        # On the ground: only the earth's curvature (r^2 / 2R, < 2 mm here) lifts the ENU plane.
+        r_m = math.hypot(wp.x_m, wp.y_m)
+        assert 0.0 <= item.z <= r_m**2 / (2 * 6.371e6) * 1.01
+
+
+async def test_rover_mission_replaced_while_driving_continues_on_the_new_route() -> None:
+    link = RecordingLink(snapshot(VehicleKind.ROVER, "AUTO", mission_item=3))
+    await ArduRover().upload_mission(link, [EnuPoint(0, 10), EnuPoint(0, 20)], 2.0)
+    assert [c[0] for c in link.calls] == ["upload", "current"] and link.calls[1][1] == 1
+    link = RecordingLink(snapshot(VehicleKind.ROVER, "HOLD"))
+    await ArduRover().upload_mission(link, [EnuPoint(0, 10)], 2.0)
+    assert [c[0] for c in link.calls] == ["upload"]
+
+
+async def test_mission_input_errors_upload_nothing() -> None:
+    rover = ArduRover()
+    for waypoints, speed, match in (([], 2.0, "waypoint"), ([EnuPoint(0, 1)], 0.0, "speed")):
+        link = RecordingLink(snapshot(VehicleKind.ROVER, "HOLD"))
+        with pytest.raises(CommandRejected, match=match):
+            await rover.upload_mission(link, waypoints, speed)
+        assert link.calls == []
+    link = RecordingLink(snapshot(VehicleKind.ROVER, "HOLD"), home=None)
+    with pytest.raises(CommandRejected, match="home"):
+        await rover.upload_mission(link, [EnuPoint(0, 1)], 2.0)
+
+
+async def test_rover_position_setpoint_is_a_ground_reposition_at_the_setpoint_speed() -> None:
+    link = RecordingLink(snapshot(VehicleKind.ROVER, "HOLD"))
+    await ArduRover().follow(link, PositionVelocitySetpoint(EnuPoint(30, 40, 25), (3.0, 4.0, 0)))
+    (_, speed_cmd, speed_params), (_, cmd, _params, point) = link.calls
+    assert speed_cmd == ardupilot.MAV_CMD_DO_CHANGE_SPEED and speed_params[:2] == (1.0, 5.0)
+    assert cmd == ardupilot.MAV_CMD_DO_REPOSITION
+    assert point.alt_m == pytest.approx(HOME.alt_m, abs=0.01)
+
+
+async def test_rover_takeoff_does_nothing() -> None:
+    link = RecordingLink(snapshot(VehicleKind.ROVER, "HOLD"))
+    await ArduRover().takeoff(link, 10.0, timeout_s=1)
+    assert link.calls == []
+
+
+@pytest.mark.parametrize(("strategy", "hold", "rtl"), [
+    (ArduCopter(), 17, 6), (ArduPlane(), 12, 11), (ArduRover(), 4, 11)])
+async def test_hold_and_rtl_switch_to_the_firmware_modes(strategy, hold, rtl) -> None:
+    link = RecordingLink(snapshot(strategy.kind, "GUIDED"))
+    await strategy.hold(link)
+    await strategy.return_to_launch(link)
+    await strategy.start_mission(link)
+    assert link.calls == [("mode", hold), ("mode", rtl), ("start",)]
