@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from sitl.physics_control import approach, clamp, sqrt_controller, wrap_pi
+from sitl.physics_control import clamp, sqrt_controller, wrap_pi
 from sitl.physics_model import (
     GRAVITY_M_S2,
     CopterParams,
@@ -49,6 +49,27 @@ def _to_point(p: CopterParams, s: State, dx: float, dy: float, speed_limit: floa
     return speed * dx / dist, speed * dy / dist
 
 
+def _straight_to(p: CopterParams, s: State, t: GoTo, dt_s: float) -> tuple[float, float, float]:
+    """Velocity along the straight 3-D line to the point (like AC_WPNav): the speed and the
+    braking acceleration are those the line allows in both axes."""
+    dx, dy, dz = t.x_m - s.x_m, t.y_m - s.y_m, t.alt_m - s.alt_m
+    dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if dist < 1e-9:
+        return 0.0, 0.0, 0.0
+    share_h = math.hypot(dx, dy) / dist
+    share_z = abs(dz) / dist
+    limit_h = p.max_speed_m_s if t.speed_m_s is None else min(t.speed_m_s, p.max_speed_m_s)
+    limit_z = p.climb_m_s if dz > 0.0 else p.descent_m_s
+    speed_limit = accel = math.inf
+    if share_h > 1e-9:
+        speed_limit, accel = limit_h / share_h, p.max_accel_m_s2 / share_h
+    if share_z > 1e-9:
+        speed_limit = min(speed_limit, limit_z / share_z)
+        accel = min(accel, p.accel_z_m_s2 / share_z)
+    speed = min(sqrt_controller(dist, p.pos_gain_1_s, accel, dt_s), speed_limit)
+    return speed * dx / dist, speed * dy / dist, speed * dz / dist
+
+
 def _loiter_velocity(p: CopterParams, s: State, t: Loiter, dt_s: float) -> tuple[float, float]:
     rx = s.x_m - t.cx_m
     ry = s.y_m - t.cy_m
@@ -76,6 +97,7 @@ def step_copter(p: CopterParams, s: State, t: Target, dt_s: float) -> State:
     accel_z = p.accel_z_m_s2
     vz_low, vz_high = -p.descent_m_s, p.climb_m_s
     vx_d = vy_d = vz_d = 0.0
+    coupled = False
     if isinstance(t, Idle):
         if s.on_ground:
             return State(s.x_m, s.y_m, s.alt_m, 0.0, 0.0, 0.0, s.heading_rad, 0.0, 0.0, 0.0,
@@ -86,10 +108,9 @@ def step_copter(p: CopterParams, s: State, t: Target, dt_s: float) -> State:
     elif isinstance(t, Land):
         vz_d = -(p.descent_m_s if s.alt_m > p.land_alt_low_m else p.land_speed_m_s)
     elif isinstance(t, GoTo):
-        limit = p.max_speed_m_s if t.speed_m_s is None else min(t.speed_m_s, p.max_speed_m_s)
-        vx_d, vy_d = _to_point(p, s, t.x_m - s.x_m, t.y_m - s.y_m, limit, dt_s)
-        vz_d = sqrt_controller(t.alt_m - s.alt_m, p.pos_z_gain_1_s, accel_z, dt_s)
+        vx_d, vy_d, vz_d = _straight_to(p, s, t, dt_s)
         yaw_goal = t.yaw_rad
+        coupled = True
     elif isinstance(t, PosVelTarget):
         cx, cy = _to_point(p, s, t.x_m - s.x_m, t.y_m - s.y_m, p.max_speed_m_s, dt_s)
         vx_d, vy_d = t.ve_m_s + cx, t.vn_m_s + cy
@@ -103,12 +124,19 @@ def step_copter(p: CopterParams, s: State, t: Target, dt_s: float) -> State:
         vz_d = sqrt_controller(t.alt_m - s.alt_m, p.pos_z_gain_1_s, accel_z, dt_s)
     # Hold: brake to zero velocity in all axes (the defaults above).
 
-    # limit the desired velocity, then the change of velocity
+    # limit the desired velocity, then the change of velocity (per axis; for a GoTo by one
+    # common factor, so that a velocity along the line stays on it)
     speed_d = math.hypot(vx_d, vy_d)
     if speed_d > p.max_speed_m_s:
         vx_d, vy_d = vx_d * p.max_speed_m_s / speed_d, vy_d * p.max_speed_m_s / speed_d
     vz_d = clamp(vz_d, vz_low, vz_high)
-    vz = approach(s.vu_m_s, vz_d, accel_z * dt_s)
+    dvx, dvy, dvz = vx_d - s.ve_m_s, vy_d - s.vn_m_s, vz_d - s.vu_m_s
+    dv_h, dv_z = math.hypot(dvx, dvy), abs(dvz)
+    scale_h = 1.0 if dv_h <= accel_h * dt_s else accel_h * dt_s / dv_h
+    scale_z = 1.0 if dv_z <= accel_z * dt_s else accel_z * dt_s / dv_z
+    if coupled:
+        scale_h = scale_z = min(scale_h, scale_z)
+    vz = s.vu_m_s + dvz * scale_z
     alt = s.alt_m + 0.5 * (s.vu_m_s + vz) * dt_s
     on_ground = False
     if alt <= 0.0 and (s.on_ground or vz <= 0.0):
@@ -116,12 +144,7 @@ def step_copter(p: CopterParams, s: State, t: Target, dt_s: float) -> State:
     if on_ground:
         vx = vy = 0.0
     else:
-        dvx, dvy = vx_d - s.ve_m_s, vy_d - s.vn_m_s
-        dv = math.hypot(dvx, dvy)
-        max_dv = accel_h * dt_s
-        if dv > max_dv:
-            dvx, dvy = dvx * max_dv / dv, dvy * max_dv / dv
-        vx, vy = s.ve_m_s + dvx, s.vn_m_s + dvy
+        vx, vy = s.ve_m_s + dvx * scale_h, s.vn_m_s + dvy * scale_h
     x = s.x_m + 0.5 * (s.ve_m_s + vx) * dt_s
     y = s.y_m + 0.5 * (s.vn_m_s + vy) * dt_s
     speed_h = math.hypot(vx, vy)

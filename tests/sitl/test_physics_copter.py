@@ -207,3 +207,16 @@ def test_attitude_follows_the_acceleration() -> None:
     assert forward.roll_rad == pytest.approx(0.0)
     left = step(PARAMS, hovering(), VelocityTarget(0.0, 10.0, 0.0, yaw_rad=0.0), 0.02)
     assert left.roll_rad == pytest.approx(-math.atan(PARAMS.max_accel_m_s2 / 9.80665))
+
+
+def test_goto_from_a_hover_flies_the_straight_3d_line() -> None:
+    states = run(hovering(alt_m=10.0), GoTo(100.0, 50.0, 40.0), 0.02, 60.0)
+    for s in states:  # distance from the line through start and goal
+        along = ((s.x_m * 100.0 + s.y_m * 50.0 + (s.alt_m - 10.0) * 30.0)
+                 / (100.0**2 + 50.0**2 + 30.0**2))
+        off = math.dist((s.x_m, s.y_m, s.alt_m), (100.0 * along, 50.0 * along, 10 + 30.0 * along))
+        assert off < 0.01
+    assert math.dist((states[-1].x_m, states[-1].y_m, states[-1].alt_m),
+                     (100.0, 50.0, 40.0)) < 0.01
+    # the climb limit binds: 30 m of climb for 111.8 m across takes >= 12 s at 2.5 m/s
+    assert max(s.vu_m_s for s in states) == pytest.approx(PARAMS.climb_m_s)
