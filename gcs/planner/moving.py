@@ -223,7 +223,7 @@ class MovingSchedule:
         n = self.n_uavs
         along = np.zeros((n, *shape))
         across = np.zeros((n, *shape))
-        rate_along = np.full((n, *shape), p.convoy_speed_m_s if p.beta_rad == 0.0 else 0.0)
+        rate_along = np.zeros((n, *shape))  # offset rates in the convoy frame (0 on top)
         rate_across = np.zeros((n, *shape))
         if p.meeting_period_s is not None:
             beta, big_r, v = p.beta_rad, p.turn_radius_m, p.speed_m_s

@@ -68,9 +68,10 @@ def test_turns_stay_on_their_turn_circle_and_rates_match() -> None:
 def test_path_and_samples_are_consistent() -> None:
     segments = [(Turn.LEFT, 2.0), (Turn.STRAIGHT, 1.5), (Turn.RIGHT, 3.0)]
     end = propagate_path(1.0, 2.0, 0.3, segments, speed_m_s=4.0, turn_radius_m=5.0)
-    step = propagate(1.0, 2.0, 0.3, Turn.LEFT, 2.0, speed_m_s=4.0, turn_radius_m=5.0)
-    step = propagate(step.x_m, step.y_m, step.heading_rad, 0, 1.5, speed_m_s=4.0, turn_radius_m=5.0)
-    step = propagate(step.x_m, step.y_m, step.heading_rad, -1, 3.0, speed_m_s=4.0, turn_radius_m=5.0)
+    kw = {"speed_m_s": 4.0, "turn_radius_m": 5.0}
+    step = propagate(1.0, 2.0, 0.3, Turn.LEFT, 2.0, **kw)
+    step = propagate(step.x_m, step.y_m, step.heading_rad, 0, 1.5, **kw)
+    step = propagate(step.x_m, step.y_m, step.heading_rad, -1, 3.0, **kw)
     np.testing.assert_allclose([end.x_m, end.y_m, end.heading_rad],
                                [step.x_m, step.y_m, step.heading_rad])
     t = np.linspace(0.0, 6.5, 6501)
