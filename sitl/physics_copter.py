@@ -99,7 +99,7 @@ def step_copter(p: CopterParams, s: State, t: Target, dt_s: float) -> State:
     vx_d = vy_d = vz_d = 0.0
     coupled = False
     if isinstance(t, Idle):
-        if s.on_ground:
+        if s.on_ground and s.alt_m <= 0.0:
             return State(s.x_m, s.y_m, s.alt_m, 0.0, 0.0, 0.0, s.heading_rad, 0.0, 0.0, 0.0,
                          True, s.energy_used_j + p.base_power_w * dt_s)
         vz_d, vz_low, accel_z = -TERMINAL_FALL_M_S, -TERMINAL_FALL_M_S, GRAVITY_M_S2

@@ -163,7 +163,7 @@ def step_plane(p: PlaneParams, s: State, t: Target, dt_s: float) -> State:
     elif isinstance(t, Idle):  # motor off: wings level, glide at the best-glide speed
         speed_goal = _clamp_speed(p, p.best_glide_airspeed_m_s())
         cos_r = math.cos(s.roll_rad)
-        v = s.airspeed_m_s
+        v = max(s.airspeed_m_s, p.airspeed_min_m_s)
         aero = p.parasitic_coeff() * v**3 + p.induced_coeff() / (cos_r * cos_r * v)
         vz_goal = -aero / (p.mass_kg * GRAVITY_M_S2)
         vz_low = min(vz_low, vz_goal)

@@ -13,8 +13,11 @@ from sitl.physics import (
     CopterParams,
     GoTo,
     Hold,
+    Idle,
+    Land,
     Loiter,
     PlaneParams,
+    PosVelTarget,
     RoverParams,
     State,
     Takeoff,
@@ -213,3 +216,56 @@ def test_default_params_per_vehicle_type() -> None:
     assert default_params(VehicleType.COPTER) == CopterParams()
     assert default_params(VehicleType.PLANE) == PlaneParams()
     assert default_params(VehicleType.ROVER) == RoverParams()
+
+
+ANY_TARGET = st.one_of(
+    st.builds(GoTo, st.floats(-1e4, 1e4), st.floats(-1e4, 1e4), st.floats(-100, 1e3),
+              st.none() | st.floats(0.01, 100)),
+    st.builds(VelocityTarget, st.floats(-100, 100), st.floats(-100, 100), st.floats(-50, 50)),
+    st.builds(Loiter, st.floats(-1e4, 1e4), st.floats(-1e4, 1e4), st.floats(-100, 1e3),
+              st.floats(0, 1e3), st.booleans(), st.none() | st.floats(0.01, 100)),
+    st.builds(Hold, st.floats(-1e4, 1e4), st.floats(-1e4, 1e4), st.floats(-100, 1e3)),
+    st.builds(Takeoff, st.floats(-100, 1e3)),
+    st.sampled_from([Idle(), Land()]),
+)
+ODD_STATES = st.builds(
+    State, st.floats(-1e4, 1e4), st.floats(-1e4, 1e4), st.floats(-50, 1e3),
+    st.floats(-50, 50), st.floats(-50, 50), st.floats(-20, 20), st.floats(-10, 10),
+    st.floats(-1.5, 1.5), st.floats(-1.5, 1.5), st.floats(0, 50), st.booleans(),
+    st.floats(0, 1e6))
+
+
+@settings(max_examples=300, deadline=None)
+@given(params=st.sampled_from([COPTER, PLANE, ROVER]), state=ODD_STATES, target=ANY_TARGET,
+       dt_s=st.floats(1e-4, 0.5))
+def test_step_never_fails_on_odd_states_and_returns_finite_numbers(
+        params: VehicleParams, state: State, target: Target, dt_s: float) -> None:
+    """The endpoint may hand over any state (a crash, a reset): step() must stay finite."""
+    for _ in range(5):
+        state = step(params, state, target, dt_s)
+        values = (state.x_m, state.y_m, state.alt_m, state.ve_m_s, state.vn_m_s, state.vu_m_s,
+                  state.heading_rad, state.roll_rad, state.pitch_rad, state.airspeed_m_s,
+                  state.energy_used_j)
+        assert all(math.isfinite(v) for v in values)
+        assert state.alt_m >= 0.0 or (isinstance(params, CopterParams) and state.alt_m >= -50)
+
+
+@pytest.mark.parametrize("params", [COPTER, PLANE, ROVER])
+@pytest.mark.parametrize("target", [
+    Idle(), Land(), Hold(0.0, 0.0, 10.0), Takeoff(10.0), GoTo(0.0, 0.0, 10.0),
+    Loiter(0.0, 0.0, 10.0, 0.0), VelocityTarget(0.0, 0.0, 0.0),
+    PosVelTarget(0.0, 0.0, 10.0, 0.0, 0.0, 0.0)])
+@pytest.mark.parametrize("start", [
+    State(0.0, 0.0, 100.0, 0.0, 0.0, 0.0, 0.0, on_ground=False),  # airborne, no speed at all
+    State(0.0, 0.0, -5.0, 0.0, 0.0, -3.0, 0.0, on_ground=False),  # below the ground
+    State(0.0, 0.0, 30.0, 0.0, 0.0, 0.0, 0.0, on_ground=True),  # "on the ground" in the air
+])
+def test_degenerate_states_step_to_finite_sane_states(params: VehicleParams, target: Target,
+                                                      start: State) -> None:
+    state = start
+    for _ in range(50):
+        state = step(params, state, target, 0.02)
+    values = (state.x_m, state.y_m, state.alt_m, state.ve_m_s, state.vn_m_s, state.vu_m_s,
+              state.heading_rad, state.roll_rad, state.pitch_rad, state.airspeed_m_s)
+    assert all(math.isfinite(v) for v in values)
+    assert state.alt_m >= 0.0
