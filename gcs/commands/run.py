@@ -1,0 +1,165 @@
+"""``gcs run SCENARIO --out DIR``: fly a scenario headless and write its report.
+
+Backends: ``fast`` (in-process simulated vehicles on a simulated clock: the same station code,
+no sockets), ``builtin`` (the built-in MAVLink simulator started by this command, flown through
+MAVSDK) and ``ardupilot`` (real ArduPilot SITL, started by the simulator's launcher).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+import math
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from gcs.errors import InputError, ScenarioError
+from gcs.scenario import Scenario, load_scenario
+from gcs.station.mission import Mission
+
+log = logging.getLogger(__name__)
+
+
+def register(subparsers: Any) -> None:
+    parser: argparse.ArgumentParser = subparsers.add_parser(
+        "run",
+        help="fly a scenario headless and write summary.json, events, trajectory and plots",
+        description="Fly a scenario headless (simulated) and write its report to DIR.",
+    )
+    parser.add_argument("scenario", type=Path, help="scenario TOML file")
+    parser.add_argument("--out", type=Path, required=True, help="directory for the report")
+    parser.add_argument("--backend", choices=["builtin", "ardupilot", "fast"], default="builtin",
+                        help="builtin simulator via MAVSDK (default), ArduPilot SITL, or fast "
+                             "in-process vehicles")
+    parser.add_argument("--speedup", type=float, default=10.0,
+                        help="simulation speed-up for builtin/ardupilot (default 10)")
+    parser.add_argument("--db", type=Path, default=None,
+                        help="mission database (default: DIR/mission.sqlite, started fresh)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.set_defaults(handler=_handle)
+
+
+def check_flyable(scenario: Scenario) -> str:
+    """The mode the mission flies; ScenarioError if the scenario cannot be flown."""
+    from gcs.station.config import config_from_scenario
+    from gcs.station.protection import ProtectionController
+    from gcs.station.state import ProtectionMode
+
+    config = config_from_scenario(scenario)
+    moving = len(scenario.convoy.route) >= 2 and scenario.convoy.start == "when-formed"
+    mode = ProtectionMode.MOVING if moving else ProtectionMode.STATIC
+    if scenario.threats and len(scenario.convoy.route) < 2:
+        raise ScenarioError(
+            "the scenario has threats but the convoy has no route to drive (give at least two "
+            "convoy.route waypoints)"
+        )
+    try:
+        needed = ProtectionController(config).minimum_team(mode)
+    except ValueError as exc:
+        raise ScenarioError(f"the protection cannot be planned: {exc}") from exc
+    if scenario.protection.require_minimum_team and scenario.fleet.uav_count < needed:
+        raise ScenarioError(
+            f"the scenario asks for full coverage but has {scenario.fleet.uav_count} UAVs; "
+            f"{mode.value} protection with r = {scenario.fleet.camera_radius_m:g} m and "
+            f"R = {scenario.fleet.turn_radius_m:g} m needs at least {needed}"
+        )
+    if scenario.threats and scenario.fleet.uav_count < 2:
+        raise ScenarioError("dispatching to threats needs at least two UAVs (one stays)")
+    return mode.value
+
+
+class Progress:
+    """A one-line progress bar on stderr (a tick hook)."""
+
+    def __init__(self, total_s: float, enabled: bool) -> None:
+        self.total_s = total_s
+        self.enabled = enabled and sys.stderr.isatty()
+        self._last_wall = 0.0
+        self.start_s: float | None = None
+
+    def __call__(self, m: Mission, now_s: float) -> None:
+        if not self.enabled or m.start_time_s is None:
+            return
+        wall = time.monotonic()
+        if wall - self._last_wall < 0.25:
+            return
+        self._last_wall = wall
+        frac = min(max((now_s - m.start_time_s) / self.total_s, 0.0), 1.0)
+        bar = "#" * int(30 * frac)
+        open_threats = sum(t.state.is_open for t in m.threats.values())
+        sys.stderr.write(f"\r[{bar:<30}] {now_s - m.start_time_s:7.1f} s  {m.phase.value:<10} "
+                         f"threats open {open_threats:<3}")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\n")
+
+
+def _handle(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    mode = check_flyable(scenario)
+    if not (math.isfinite(args.speedup) and args.speedup > 0):
+        raise InputError("--speedup must be a positive number")
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    db = args.db or out / "mission.sqlite"
+    if args.db is None and db.exists():
+        db.unlink()
+    progress = Progress(scenario.duration_s, not args.quiet)
+    try:
+        if args.backend == "fast":
+            summary = asyncio.run(run_fast(scenario, out, db, mode, progress))
+        else:
+            from gcs.station.flown import run_flown
+
+            summary = asyncio.run(
+                run_flown(scenario, out, db, mode, progress, backend=args.backend,
+                          speedup=args.speedup)
+            )
+    finally:
+        progress.close()
+    print(f"coverage {summary['coverage_fraction']:.4f}, cleared {summary['threats_cleared']}, "
+          f"persistent {summary['threats_persistent']}, replans {summary['replans']}, "
+          f"fuel imbalance {summary['fuel_imbalance']:.3f}, "
+          f"{summary['sim_duration_s']:.0f} s simulated in {summary['wall_duration_s']:.1f} s; "
+          f"report in {out}")
+    return 0
+
+
+async def run_fast(scenario: Scenario, out: Path, db: Path, mode: str,
+                   progress: Progress | None = None) -> dict[str, Any]:
+    from gcs.report import RunResult, write_report
+    from gcs.station.scenario_run import build_fast_station, start_escort
+
+    run = build_fast_station(scenario, db)
+    if progress is not None:
+        run.station.hooks.append(progress)
+    wall0 = time.monotonic()
+    sim0 = run.world.time_s
+    await start_escort(run.station)
+    await run.station.run()
+    result = RunResult(
+        snapshot=run.station.snapshot(), recorder=run.recorder,
+        events=all_events(run.station), sim_duration_s=run.world.time_s - sim0,
+        wall_duration_s=time.monotonic() - wall0, mission_mode=mode, backend="fast",
+    )
+    run.station.store.close()
+    return write_report(result, out)
+
+
+def all_events(station: Any) -> list[Any]:
+    events: list[Any] = []
+    while True:
+        page = station.store.events(offset=len(events), limit=1000)
+        events.extend(page)
+        if len(page) < 1000:
+            return events
+
+
+def temp_db() -> Path:
+    return Path(tempfile.mkdtemp(prefix="gcs-run-")) / "mission.sqlite"

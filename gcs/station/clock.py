@@ -1,0 +1,89 @@
+"""Mission clocks: the station's only source of time.
+
+* :class:`SimulatedClock` (fast path): each tick steps a :class:`~gcs.vehicles.simulated.
+  SimulatedWorld` by the control period and yields to the event loop so that telemetry readers
+  and command workers run; no wall clock at all.
+* :class:`VehicleClock` (flown): mission time comes from the vehicles' own clocks (telemetry
+  ``time_s``, aligned per vehicle at first sight), so a run at ``--speedup K`` means the same as a
+  real-time one; ticks are paced at ``period / K`` of wall time.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from typing import Protocol
+
+from gcs.vehicles.base import Telemetry
+from gcs.vehicles.simulated import SimulatedWorld
+
+
+class MissionClock(Protocol):
+    period_s: float
+
+    def now_s(self) -> float: ...
+
+    def observe(self, tel: Telemetry) -> Telemetry:
+        """The snapshot with ``time_s`` on the mission clock."""
+        ...
+
+    async def next_tick(self) -> None: ...
+
+
+class SimulatedClock:
+    def __init__(self, world: SimulatedWorld, period_s: float = 0.1) -> None:
+        self.world = world
+        self.period_s = period_s
+
+    def now_s(self) -> float:
+        return self.world.time_s
+
+    def observe(self, tel: Telemetry) -> Telemetry:
+        return tel
+
+    async def next_tick(self) -> None:
+        self.world.step(self.period_s)
+        for _ in range(3):  # readers, then workers woken by readers, then their follow-ups
+            await asyncio.sleep(0)
+
+
+class VehicleClock:
+    """Time from the vehicles' clocks; ticks paced by the wall clock divided by the speed-up."""
+
+    def __init__(self, period_s: float = 0.1, speedup: float = 1.0) -> None:
+        if not speedup > 0:
+            raise ValueError("speedup must be positive")
+        self.period_s = period_s
+        self.speedup = speedup
+        self._offsets: dict[str, float] = {}
+        self._now: float | None = None
+        self._wall_at_now = time.monotonic()
+        self._next_wall = time.monotonic()
+
+    def now_s(self) -> float:
+        if self._now is None:
+            return 0.0
+        # between snapshots, extrapolate at most one period so time never stalls nor runs away
+        ahead = (time.monotonic() - self._wall_at_now) * self.speedup
+        return self._now + min(ahead, self.period_s)
+
+    def observe(self, tel: Telemetry) -> Telemetry:
+        if tel.vehicle_id not in self._offsets:
+            self._offsets[tel.vehicle_id] = 0.0 if self._now is None else tel.time_s - self._now
+        aligned = tel.time_s - self._offsets[tel.vehicle_id]
+        if self._now is None or aligned > self._now:
+            self._now = aligned
+            self._wall_at_now = time.monotonic()
+        if aligned == tel.time_s:
+            return tel
+        from dataclasses import replace
+
+        return replace(tel, time_s=aligned)
+
+    async def next_tick(self) -> None:
+        self._next_wall += self.period_s / self.speedup
+        delay = self._next_wall - time.monotonic()
+        if delay < -1.0:  # far behind (a stall): do not try to catch up in a burst
+            self._next_wall = time.monotonic()
+            delay = 0.0
+        await asyncio.sleep(max(delay, 0.0))

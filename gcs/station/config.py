@@ -1,0 +1,102 @@
+"""The numbers the mission rules run on, built from a scenario (or from the API's settings)."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+
+from gcs.errors import ScenarioError
+from gcs.geo import EnuPoint
+from gcs.planner.fuel import DragPolarFuelModel, FuelModel
+from gcs.scenario import Scenario
+from gcs.station.state import Geofence
+from gcs.vehicles.base import VehicleKind
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    uav_ids: tuple[str, ...]
+    rover_ids: tuple[str, ...]
+    uav_kind: VehicleKind
+    turn_radius_m: float  # R
+    camera_radius_m: float  # r
+    cruise_speed_m_s: float  # v on the protection references
+    dash_speed_m_s: float  # Va to and from threats
+    escort_altitude_m: float
+    altitude_layer_m: float
+    fuel_capacity_kg: float
+    fuel_reserve_frac: float
+    convoy_speed_m_s: float  # Vg
+    route: tuple[EnuPoint, ...]
+    geofence: Geofence
+    home_alt_amsl_m: float = 0.0
+    uav_mass_kg: float = 1.5
+    fuel_model: FuelModel = field(default_factory=DragPolarFuelModel)
+    detection_range_m: float = 300.0  # D
+    max_threats_ahead: int = 8  # M
+    inspection_radius_m: float = 10.0
+    inspection_time_s: float = 10.0
+    keep_out_radius_m: float = 40.0
+    dispatch_safety_margin_s: float = 5.0
+    policy: str = "P"  # "P": the chapter's P when certified, else P1; "P1": always P1
+    start_convoy_when_formed: bool = True
+    formation_tolerance_m: float = 5.0
+    link_timeout_s: float = 3.0  # MAVSDK's own heartbeat timeout is 3 s
+    min_escorts_remaining: int = 1  # never dispatch the last escort
+    arrival_tolerance_m: float = 3.0
+    guidance_rate_hz: float = 10.0
+
+    def layer_altitude_m(self, index: int) -> float:
+        return self.escort_altitude_m + self.altitude_layer_m * index
+
+    def fuel_rate_kg_s(self, speed_m_s: float, altitude_m: float) -> float:
+        """Q(v) at the UAV's speed; speeds below the model's minimum-power speed (hover,
+        slow flight) are charged at it, since a drag polar blows up toward zero speed."""
+        alt = self.home_alt_amsl_m + max(altitude_m, 0.0)
+        v_floor = _min_power_speed(self.fuel_model, self.uav_mass_kg, alt)
+        return float(self.fuel_model.rate(max(speed_m_s, v_floor), self.uav_mass_kg, alt))
+
+
+def _min_power_speed(model: FuelModel, mass_kg: float, alt_m: float) -> float:
+    fn = getattr(model, "minimum_power_speed_m_s", None)
+    return float(fn(mass_kg, alt_m)) if fn is not None else 0.5
+
+
+def config_from_scenario(s: Scenario) -> MissionConfig:
+    fleet = s.fleet
+    try:
+        fuel_model = DragPolarFuelModel(**fleet.fuel.params)
+    except (TypeError, ValueError) as exc:
+        raise ScenarioError(f"fleet.fuel.params: {exc}") from exc
+    route = s.route_points()
+    if len(route) >= 2 and any(
+        math.hypot(a.x_m - b.x_m, a.y_m - b.y_m) < 1e-6 for a, b in itertools.pairwise(route)
+    ):
+        raise ScenarioError("convoy.route repeats a waypoint twice in a row")
+    return MissionConfig(
+        uav_ids=tuple(s.uav_ids()),
+        rover_ids=tuple(s.rover_ids()),
+        uav_kind=VehicleKind(fleet.uav_kind),
+        turn_radius_m=fleet.turn_radius_m,
+        camera_radius_m=fleet.camera_radius_m,
+        cruise_speed_m_s=fleet.cruise_speed_m_s,
+        dash_speed_m_s=fleet.dash_speed_m_s,
+        escort_altitude_m=fleet.escort_altitude_m,
+        altitude_layer_m=fleet.altitude_layer_m,
+        fuel_capacity_kg=fleet.fuel_capacity,
+        fuel_reserve_frac=fleet.fuel_reserve_frac,
+        convoy_speed_m_s=s.convoy.speed_m_s,
+        route=route,
+        geofence=s.geofence_local(),
+        home_alt_amsl_m=s.home.alt_m,
+        uav_mass_kg=fleet.uav_mass_kg,
+        fuel_model=fuel_model,
+        detection_range_m=s.dispatch.detection_range_m,
+        inspection_radius_m=s.dispatch.inspection_radius_m,
+        inspection_time_s=s.dispatch.inspection_time_s,
+        keep_out_radius_m=s.dispatch.keep_out_radius_m,
+        policy=s.dispatch.policy,
+        start_convoy_when_formed=s.convoy.start == "when-formed",
+        formation_tolerance_m=s.protection.formation_tolerance_m,
+    )

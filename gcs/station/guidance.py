@@ -1,0 +1,106 @@
+"""Guidance: each UAV's reference turned into one setpoint per control tick.
+
+* escorting: the protection schedule's reference (position + velocity feed-forward + heading),
+  so a copter flies the Dubins arcs at speed ``v`` and radius ``R``;
+* dispatched / returning: straight at ``Va`` toward the threat / the convoy's intercept point
+  (velocity command with the position on the UAV itself, then a position hold near the end so
+  the vehicle brakes onto the point);
+* inspecting: hold over the threat.
+
+Every setpoint is at the UAV's own altitude layer and clamped into the geofence; a clamp is
+reported (``geofence-clamped``, at most once per UAV per ten seconds).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+from gcs.geo import EnuPoint
+from gcs.planner.route import intercept_times_s
+from gcs.station.actions import Follow
+from gcs.station.state import EventKind, UavRole
+from gcs.vehicles.base import PositionVelocitySetpoint
+
+if TYPE_CHECKING:
+    from gcs.station.mission import Mission, UavRecord
+
+BRAKE_ACCEL_M_S2 = 2.0  # planned braking for the approach to a point
+CLAMP_WARN_EVERY_S = 10.0
+
+
+def team_tracking(m: Mission) -> bool:
+    """All escorts within the formation tolerance of their references."""
+    tol = m.config.formation_tolerance_m
+    for uav in m.escorts():
+        ref = m.protection.reference(m, uav.uav_id)
+        if ref is None or uav.tel is None or uav.tel.position.distance_xy_m(ref[0]) > tol:
+            return False
+    return True
+
+
+def dash_setpoint(uav: UavRecord, target: EnuPoint, speed_m_s: float) -> PositionVelocitySetpoint:
+    assert uav.tel is not None
+    pos = uav.tel.position
+    dx, dy = target.x_m - pos.x_m, target.y_m - pos.y_m
+    dist = math.hypot(dx, dy)
+    aim = EnuPoint(target.x_m, target.y_m, uav.layer_alt_m)
+    brake_m = speed_m_s * speed_m_s / (2.0 * BRAKE_ACCEL_M_S2) + 2.0
+    if dist <= brake_m:
+        heading = math.atan2(dy, dx) if dist > 0.5 else None
+        return PositionVelocitySetpoint(aim, (0.0, 0.0, 0.0), heading)
+    ux, uy = dx / dist, dy / dist
+    here = EnuPoint(pos.x_m + ux * speed_m_s * 0.1, pos.y_m + uy * speed_m_s * 0.1,
+                    uav.layer_alt_m)
+    return PositionVelocitySetpoint(here, (ux * speed_m_s, uy * speed_m_s, 0.0), math.atan2(uy, ux))
+
+
+def rejoin_point(m: Mission, uav: UavRecord) -> EnuPoint:
+    """Where the convoy will be when a UAV flying at Va meets it (the planner's intercept)."""
+    assert uav.tel is not None
+    route = m.convoy.planner
+    if route is None or not m.convoy.driving:
+        return m.convoy.position
+    p = uav.tel.position
+    t = intercept_times_s(route, [[p.x_m, p.y_m]], m.convoy.progress_m,
+                          m.config.convoy_speed_m_s, m.config.dash_speed_m_s)
+    x, y = route.convoy_position(m.convoy.progress_m, m.config.convoy_speed_m_s, float(t[0]))
+    return EnuPoint(float(x), float(y))
+
+
+def setpoint_for(m: Mission, uav: UavRecord) -> PositionVelocitySetpoint | None:
+    cfg = m.config
+    threat = m.threats.get(uav.threat_id) if uav.threat_id else None
+    if uav.role == UavRole.ESCORTING:
+        ref = m.protection.reference(m, uav.uav_id)
+        if ref is None:
+            return None
+        return PositionVelocitySetpoint(ref[0], ref[1], ref[2])
+    if uav.role == UavRole.DISPATCHED and threat is not None:
+        return dash_setpoint(uav, threat.position, cfg.dash_speed_m_s)
+    if uav.role == UavRole.INSPECTING and threat is not None:
+        p = threat.position
+        return PositionVelocitySetpoint(EnuPoint(p.x_m, p.y_m, uav.layer_alt_m))
+    if uav.role == UavRole.RETURNING:
+        return dash_setpoint(uav, rejoin_point(m, uav), cfg.dash_speed_m_s)
+    return None
+
+
+def send_setpoints(m: Mission) -> None:
+    fence = m.config.geofence
+    for uav in m.uavs.values():
+        if uav.tel is None or not uav.link_ok or not uav.tel.in_air:
+            continue
+        sp = setpoint_for(m, uav)
+        if sp is None:
+            continue
+        clamped = fence.clamp(sp.position)
+        if clamped.distance_xy_m(sp.position) > 1e-6 or abs(clamped.z_m - sp.position.z_m) > 1e-6:
+            last = m._clamp_warned.get(uav.uav_id, -math.inf)
+            if m.time_s - last >= CLAMP_WARN_EVERY_S:
+                m._clamp_warned[uav.uav_id] = m.time_s
+                m.emit(EventKind.GEOFENCE_CLAMPED,
+                       f"{uav.uav_id}'s setpoint was outside the geofence and was pulled inside",
+                       uav_id=uav.uav_id, x_m=sp.position.x_m, y_m=sp.position.y_m)
+            sp = PositionVelocitySetpoint(clamped, (0.0, 0.0, 0.0), sp.heading_rad)
+        m.command(Follow(uav.uav_id, sp))

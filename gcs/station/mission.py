@@ -1,0 +1,501 @@
+"""The mission rules, sans I/O: time, telemetry and operator inputs in; commands and events out.
+
+:class:`Mission` has no asyncio, no clock and no sockets.  Its owner (the asyncio station for
+flown runs and for the fast in-process path alike) feeds it
+
+* ``on_telemetry(t)`` for every vehicle snapshot (times on the mission clock),
+* operator inputs (``report_threat``, ``report_inspection``, route edits, ``command``),
+* ``tick(now_s)`` at the guidance rate,
+
+and after each call takes ``drain()``: the events, changed threats/decisions and the meta values
+to persist, and the vehicle commands to send.  The owner persists *before* it acknowledges.
+
+The rules: protection (:mod:`gcs.station.protection`), dispatch and re-planning
+(:mod:`gcs.station.dispatching`), guidance (:mod:`gcs.station.guidance`) and the safety layers
+(:mod:`gcs.station.safety`) live in their own modules; this one holds the state and the
+transitions between roles.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from gcs.errors import InputError, PlanningError
+from gcs.geo import EnuPoint
+from gcs.station import guidance, safety
+from gcs.station.actions import Hold, Launch, ReturnToLaunch, UploadMission, VehicleCommand
+from gcs.station.config import MissionConfig
+from gcs.station.convoy import ConvoyTracker
+from gcs.station.dispatching import Dispatcher
+from gcs.station.protection import ProtectionController
+from gcs.station.state import (
+    CommandKind,
+    Decision,
+    Event,
+    EventKind,
+    MissionPhase,
+    MissionSnapshot,
+    ProtectionMode,
+    Threat,
+    ThreatState,
+    UavRole,
+    UavState,
+)
+from gcs.vehicles.base import Telemetry
+
+log = logging.getLogger(__name__)
+
+MAX_NOTE_CHARS = 500
+InspectionOracle = Callable[[Threat], bool | None]  # the threat's true nature, or None (live)
+
+
+@dataclass
+class Outputs:
+    """What one call produced; the owner persists the first four before sending ``commands``."""
+
+    events: list[Event] = field(default_factory=list)
+    threats: list[Threat] = field(default_factory=list)
+    decisions: list[Decision] = field(default_factory=list)
+    meta: dict[str, Any] = field(default_factory=dict)
+    commands: list[VehicleCommand] = field(default_factory=list)
+
+
+@dataclass
+class UavRecord:
+    """Mutable per-UAV bookkeeping (the snapshot turns it into a frozen ``UavState``)."""
+
+    uav_id: str
+    layer_alt_m: float
+    role: UavRole = UavRole.STANDBY
+    tel: Telemetry | None = None
+    fuel_used_kg: float = 0.0
+    threat_id: str | None = None
+    inspect_until_s: float | None = None
+    link_ok: bool = True
+    last_seen_s: float | None = None
+
+
+class Mission:
+    def __init__(self, config: MissionConfig, oracle: InspectionOracle | None = None) -> None:
+        self.config = config
+        self.oracle = oracle
+        self.time_s = 0.0
+        self.phase = MissionPhase.IDLE
+        self.uavs = {
+            uid: UavRecord(uid, config.layer_altitude_m(i)) for i, uid in enumerate(config.uav_ids)
+        }
+        self.convoy = ConvoyTracker(config)
+        self.threats: dict[str, Threat] = {}
+        self.decisions: list[Decision] = []
+        self.replans = 0
+        self.protection = ProtectionController(config)
+        self.dispatcher = Dispatcher(config)
+        self._threat_counter = 0
+        self._out = Outputs()
+        self._dispatch_pending = False
+        self._formed_epoch: int | None = None
+        self._clamp_warned: dict[str, float] = {}
+        self.start_time_s: float | None = None  # mission clock at start-escort
+        self.resuming = False  # set by gcs.station.resume until the fleet has reported
+
+    # ---- plumbing ----------------------------------------------------------------------------
+
+    def drain(self) -> Outputs:
+        out, self._out = self._out, Outputs()
+        return out
+
+    def emit(self, kind: EventKind, message: str, **data: Any) -> None:
+        self._out.events.append(Event(0, self.time_s, kind, message, data))
+        log.info("%s: %s", kind.value, message)
+
+    def command(self, cmd: VehicleCommand) -> None:
+        self._out.commands.append(cmd)
+
+    def _set_threat(self, threat: Threat, **changes: Any) -> Threat:
+        new = dataclasses.replace(threat, updated_at_s=self.time_s, **changes)
+        self.threats[new.threat_id] = new
+        self._out.threats.append(new)
+        return new
+
+    def _save_meta(self) -> None:
+        self._out.meta.update(
+            phase=self.phase.value,
+            replans=self.replans,
+            route=[[p.x_m, p.y_m] for p in self.convoy.route],
+            original_route=[[p.x_m, p.y_m] for p in self.convoy.original_route],
+            convoy_started=self.convoy.started,
+            holding=self.convoy.holding,
+            fuel_used_kg={u.uav_id: u.fuel_used_kg for u in self.uavs.values()},
+            threat_counter=self._threat_counter,
+            start_time_s=self.start_time_s,
+        )
+
+    def _set_role(self, uav: UavRecord, role: UavRole, why: str) -> None:
+        if uav.role == role:
+            return
+        old, uav.role = uav.role, role
+        self.emit(EventKind.ROLE_CHANGED, f"{uav.uav_id} is now {role.value}: {why}",
+                  uav_id=uav.uav_id, old=old.value, new=role.value)
+
+    # ---- inputs: telemetry ----------------------------------------------------------------
+
+    def on_telemetry(self, tel: Telemetry) -> None:
+        if tel.vehicle_id in self.uavs:
+            uav = self.uavs[tel.vehicle_id]
+            if uav.tel is not None and tel.in_air:
+                dt = tel.time_s - uav.tel.time_s
+                if 0.0 < dt < 5.0:
+                    speed = math.hypot(tel.velocity_enu_m_s[0], tel.velocity_enu_m_s[1])
+                    uav.fuel_used_kg += self.config.fuel_rate_kg_s(speed, tel.position.z_m) * dt
+            uav.tel = tel
+            uav.last_seen_s = tel.time_s
+        elif tel.vehicle_id in self.convoy.rover_ids:
+            self.convoy.on_telemetry(tel)
+
+    # ---- inputs: operator ------------------------------------------------------------------
+
+    def report_threat(
+        self,
+        position: EnuPoint,
+        note: str | None = None,
+        idempotency_key: str | None = None,
+        source: str = "operator",
+    ) -> Threat:
+        if not (math.isfinite(position.x_m) and math.isfinite(position.y_m)):
+            raise InputError("a threat's position must be finite numbers of metres")
+        ground = EnuPoint(position.x_m, position.y_m, 0.0)
+        if not self.config.geofence.contains(ground):
+            raise InputError(
+                f"the threat at ({position.x_m:.0f} m, {position.y_m:.0f} m) is outside the "
+                "geofence; report threats inside the operating area"
+            )
+        if note is not None and len(note) > MAX_NOTE_CHARS:
+            raise InputError(f"a threat's note is limited to {MAX_NOTE_CHARS} characters")
+        self._threat_counter += 1
+        tid = f"T{self._threat_counter}"
+        threat = Threat(tid, ground, ThreatState.REPORTED, source, self.time_s, self.time_s,
+                        note=note, idempotency_key=idempotency_key)
+        self.threats[tid] = threat
+        self._out.threats.append(threat)
+        self.emit(EventKind.THREAT_REPORTED,
+                  f"threat {tid} reported by {source} at ({ground.x_m:.0f}, {ground.y_m:.0f}) m",
+                  threat_id=tid, x_m=ground.x_m, y_m=ground.y_m, source=source)
+        self._dispatch_pending = True
+        self._save_meta()
+        return threat
+
+    def _open_threat(self, threat_id: str) -> Threat:
+        threat = self.threats.get(threat_id)
+        if threat is None:
+            raise InputError(f"there is no threat {threat_id!r}")
+        if not threat.state.is_open:
+            raise InputError(f"threat {threat_id} is already {threat.state.value}")
+        return threat
+
+    def report_inspection(self, threat_id: str, persistent: bool) -> Threat:
+        threat = self._open_threat(threat_id)
+        self.emit(EventKind.OPERATOR_INPUT,
+                  f"operator: threat {threat_id} is {'persistent' if persistent else 'clear'}",
+                  threat_id=threat_id, persistent=persistent)
+        return self._apply_verdict(threat, persistent)
+
+    def withdraw_threat(self, threat_id: str) -> Threat:
+        threat = self._open_threat(threat_id)
+        self._release_uav_of(threat, UavRole.RETURNING, "its threat was withdrawn")
+        threat = self._set_threat(threat, state=ThreatState.WITHDRAWN, assigned_uav_id=None)
+        self.emit(EventKind.THREAT_WITHDRAWN, f"threat {threat_id} withdrawn by the operator",
+                  threat_id=threat_id)
+        self._dispatch_pending = True
+        return threat
+
+    def edit_route(
+        self, op: str, index: int | None, position: EnuPoint | None
+    ) -> tuple[EnuPoint, ...]:
+        route = list(self.convoy.original_route)
+        if position is not None:
+            if not (math.isfinite(position.x_m) and math.isfinite(position.y_m)):
+                raise InputError("a waypoint must be finite numbers of metres")
+            position = EnuPoint(position.x_m, position.y_m, 0.0)
+            if not self.config.geofence.contains(position):
+                raise InputError(
+                    f"waypoint ({position.x_m:.0f} m, {position.y_m:.0f} m) is outside the "
+                    "geofence"
+                )
+        n = len(route)
+        if op == "append":
+            assert position is not None
+            route.append(position)
+        elif op in ("insert", "replace", "remove"):
+            hi = n if op == "insert" else n - 1
+            if index is None or not 0 <= index <= hi:
+                raise InputError(f"waypoint index {index} is not in 0..{hi}")
+            if op == "insert":
+                assert position is not None
+                route.insert(index, position)
+            elif op == "replace":
+                assert position is not None
+                route[index] = position
+            else:
+                if n <= 2:
+                    raise PlanningError("a route needs at least two waypoints; add one first")
+                route.pop(index)
+        else:
+            raise InputError(f"unknown route edit {op!r}")
+        new_route = self.convoy.set_operator_route(tuple(route), self.time_s)
+        self.emit(EventKind.ROUTE_EDITED, f"route edited ({op}); {len(route)} waypoints",
+                  op=op, index=index, route=[[p.x_m, p.y_m] for p in route])
+        self._replan(reason=f"operator route edit ({op})", count=False)
+        self._save_meta()
+        return new_route
+
+    def operator_command(self, kind: CommandKind) -> None:
+        if kind == CommandKind.START_ESCORT and self.phase != MissionPhase.IDLE:
+            raise InputError(f"the escort has already started (phase {self.phase.value})")
+        if kind == CommandKind.HOLD_CONVOY and self.convoy.holding:
+            raise InputError("the convoy is already holding")
+        if kind == CommandKind.RESUME_CONVOY and not self.convoy.holding:
+            raise InputError("the convoy is not holding")
+        self.emit(EventKind.OPERATOR_INPUT, f"operator: {kind.value}", command=kind.value)
+        if kind == CommandKind.START_ESCORT:
+            self.start_time_s = self.time_s
+            self._set_phase(MissionPhase.LAUNCHING)
+            for uav in self.uavs.values():
+                if uav.role == UavRole.STANDBY:
+                    self._set_role(uav, UavRole.LAUNCHING, "start-escort")
+                    self.command(Launch(uav.uav_id, uav.layer_alt_m))
+        elif kind == CommandKind.HOLD_CONVOY:
+            self.hold_convoy()
+        elif kind == CommandKind.RESUME_CONVOY:
+            self.convoy.holding = False
+            self._upload_route()
+            self._set_phase(MissionPhase.ESCORTING)
+        elif kind == CommandKind.RETURN_ALL:
+            for uav in self.uavs.values():
+                if uav.role not in (UavRole.STANDBY, UavRole.LOST):
+                    self._send_home(uav, "operator's return-all")
+            self._set_phase(MissionPhase.RETURNING)
+        self._save_meta()
+
+    # ---- the clock -------------------------------------------------------------------------
+
+    def tick(self, now_s: float) -> None:
+        self.time_s = max(self.time_s, now_s)
+        safety.check_links(self)
+        self.convoy.update(self.time_s)
+        if self.resuming:
+            self._resume_progress()
+        self._launch_progress()
+        self._promote_detections()
+        self._task_progress()
+        safety.check_fuel(self)
+        self._protection_update()
+        if self._dispatch_pending:
+            self._dispatch_pending = False
+            self.dispatcher.evaluate(self)
+        self.dispatcher.check_overrun(self)
+        guidance.send_setpoints(self)
+        self._completion()
+
+    def _set_phase(self, phase: MissionPhase) -> None:
+        if phase != self.phase:
+            self.phase = phase
+            self.emit(EventKind.MISSION_PHASE, f"mission phase: {phase.value}", phase=phase.value)
+            self._save_meta()
+
+    def _resume_progress(self) -> None:
+        if any(u.tel is None for u in self.uavs.values()):
+            return  # wait until every UAV reported once (a lost one is caught by the link check)
+        self.resuming = False
+        for uav in self.uavs.values():
+            if uav.role == UavRole.LAUNCHING and uav.tel is not None and not uav.tel.in_air:
+                self.command(Launch(uav.uav_id, uav.layer_alt_m))
+        if self.convoy.started and not self.convoy.holding and not self.convoy.arrived:
+            self._upload_route()
+
+    def _launch_progress(self) -> None:
+        for uav in self.uavs.values():
+            if uav.role == UavRole.LAUNCHING and uav.tel is not None and uav.tel.in_air and (
+                uav.tel.position.z_m >= 0.8 * uav.layer_alt_m
+            ):
+                self._set_role(uav, UavRole.ESCORTING, "airborne, joining the protection")
+
+    def _promote_detections(self) -> None:
+        for threat in list(self.threats.values()):
+            if threat.state == ThreatState.REPORTED and self.convoy.is_within_detection(threat):
+                self._set_threat(threat, state=ThreatState.DETECTED)
+                self.emit(EventKind.THREAT_DETECTED,
+                          f"threat {threat.threat_id} is within D ahead of the convoy",
+                          threat_id=threat.threat_id)
+                self._dispatch_pending = True
+
+    def _task_progress(self) -> None:
+        cfg = self.config
+        for uav in self.uavs.values():
+            if uav.tel is None:
+                continue
+            pos = uav.tel.position
+            threat = self.threats.get(uav.threat_id) if uav.threat_id else None
+            if uav.role == UavRole.DISPATCHED and threat is not None:
+                if pos.distance_xy_m(threat.position) <= cfg.inspection_radius_m:
+                    self._set_role(uav, UavRole.INSPECTING, f"over threat {threat.threat_id}")
+                    uav.inspect_until_s = self.time_s + cfg.inspection_time_s
+                    self._set_threat(threat, state=ThreatState.INSPECTING)
+                    self.emit(EventKind.INSPECTION_STARTED,
+                              f"{uav.uav_id} inspects threat {threat.threat_id}",
+                              threat_id=threat.threat_id, uav_id=uav.uav_id)
+            elif uav.role == UavRole.INSPECTING and threat is not None:
+                if uav.inspect_until_s is not None and self.time_s >= uav.inspect_until_s:
+                    verdict = self.oracle(threat) if self.oracle is not None else None
+                    uav.inspect_until_s = None
+                    if verdict is not None:
+                        self._apply_verdict(threat, verdict)
+                    else:  # live: the operator reports the result; the UAV goes back
+                        uav.threat_id = None
+                        self._set_role(uav, UavRole.RETURNING, "inspected; awaiting verdict")
+            elif uav.role == UavRole.RETURNING and (
+                pos.distance_xy_m(self.convoy.position) <= cfg.camera_radius_m
+            ):
+                self._set_role(uav, UavRole.ESCORTING, "back over the convoy")
+                self._dispatch_pending = True
+
+    def _apply_verdict(self, threat: Threat, persistent: bool) -> Threat:
+        self._release_uav_of(threat, UavRole.RETURNING, "inspection done")
+        if persistent:
+            threat = self._set_threat(threat, state=ThreatState.PERSISTENT, persistent=True,
+                                      assigned_uav_id=None,
+                                      keep_out_radius_m=self.config.keep_out_radius_m)
+        else:
+            threat = self._set_threat(threat, state=ThreatState.CLEARED, persistent=False,
+                                      assigned_uav_id=None)
+        self.emit(EventKind.INSPECTION_RESULT,
+                  f"threat {threat.threat_id} is {'persistent' if persistent else 'cleared'}",
+                  threat_id=threat.threat_id, persistent=persistent)
+        if persistent:
+            self._replan(reason=f"persistent threat {threat.threat_id}")
+        self._dispatch_pending = True
+        return self.threats[threat.threat_id]
+
+    def _release_uav_of(self, threat: Threat, role: UavRole, why: str) -> None:
+        for uav in self.uavs.values():
+            if uav.threat_id == threat.threat_id:
+                uav.threat_id = None
+                uav.inspect_until_s = None
+                if uav.role in (UavRole.DISPATCHED, UavRole.INSPECTING):
+                    self._set_role(uav, role, why)
+
+    def requeue_threat_of(self, uav: UavRecord) -> None:
+        """Safety: a UAV leaves the mission; its threat goes back to the queue."""
+        threat = self.threats.get(uav.threat_id) if uav.threat_id else None
+        uav.threat_id = None
+        uav.inspect_until_s = None
+        if threat is not None and threat.state.is_open:
+            self._set_threat(threat, state=ThreatState.DETECTED, assigned_uav_id=None)
+            self.emit(EventKind.THREAT_DETECTED,
+                      f"threat {threat.threat_id} is back in the queue ({uav.uav_id} left)",
+                      threat_id=threat.threat_id, requeued_from=uav.uav_id)
+        self._dispatch_pending = True
+
+    def _send_home(self, uav: UavRecord, why: str) -> None:
+        self.requeue_threat_of(uav)
+        self._set_role(uav, UavRole.RETURNING_TO_LAUNCH, why)
+        self.command(ReturnToLaunch(uav.uav_id))
+
+    def _replan(self, reason: str, count: bool = True) -> None:
+        if self.dispatcher.replan(self, reason) and count:
+            self.replans += 1
+        self._upload_route()
+        self._save_meta()
+
+    def _upload_route(self) -> None:
+        if not self.convoy.started or self.convoy.holding:
+            return
+        waypoints = self.convoy.remaining_route()
+        if not waypoints:
+            return
+        for rid in self.config.rover_ids:
+            self.command(UploadMission(rid, waypoints, self.config.convoy_speed_m_s))
+
+    def hold_convoy(self) -> None:
+        self.convoy.holding = True
+        for rid in self.config.rover_ids:
+            self.command(Hold(rid))
+        self._set_phase(MissionPhase.HOLDING)
+
+    def start_convoy(self) -> None:
+        if self.convoy.started or len(self.convoy.route) < 2:
+            return
+        self.convoy.started = True
+        self._upload_route()
+        self._set_phase(MissionPhase.ESCORTING)
+
+    # ---- protection ------------------------------------------------------------------------
+
+    def escorts(self) -> list[UavRecord]:
+        return [u for u in self.uavs.values() if u.role == UavRole.ESCORTING and u.tel]
+
+    def _protection_update(self) -> None:
+        mode = ProtectionMode.MOVING if self.convoy.driving else ProtectionMode.STATIC
+        escorts = [u.uav_id for u in self.escorts()]
+        if not escorts or any(u.role == UavRole.LAUNCHING for u in self.uavs.values()):
+            return  # the first team forms once every UAV is up (one schedule, no reshuffles)
+        changed = self.protection.ensure(self, mode, escorts)
+        if changed:
+            self._formed_epoch = None
+        if self._formed_epoch != self.protection.epoch and guidance.team_tracking(self):
+            self._formed_epoch = self.protection.epoch
+            self.emit(EventKind.TEAM_FORMED,
+                      f"team of {len(escorts)} formed in {mode.value} protection",
+                      mode=mode.value, team=escorts)
+            if self.phase == MissionPhase.LAUNCHING:
+                if self.config.start_convoy_when_formed:
+                    self.start_convoy()
+                self._set_phase(MissionPhase.ESCORTING)
+
+    def _completion(self) -> None:
+        if self.phase in (MissionPhase.COMPLETE, MissionPhase.IDLE):
+            return
+        busy = any(t.state in (ThreatState.DETECTED, ThreatState.ASSIGNED, ThreatState.INSPECTING)
+                   for t in self.threats.values())
+        if self.convoy.arrived and not busy:
+            self._set_phase(MissionPhase.COMPLETE)
+
+    # ---- reads -----------------------------------------------------------------------------
+
+    def uav_state(self, uav: UavRecord) -> UavState:
+        tel = uav.tel
+        return UavState(
+            uav_id=uav.uav_id,
+            kind=self.config.uav_kind,
+            role=uav.role,
+            position=tel.position if tel else EnuPoint(0.0, 0.0, 0.0),
+            velocity_enu_m_s=tel.velocity_enu_m_s if tel else (0.0, 0.0, 0.0),
+            heading_rad=tel.heading_rad if tel else 0.0,
+            mode=tel.mode if tel else "unknown",
+            link_ok=uav.link_ok,
+            in_air=bool(tel and tel.in_air),
+            altitude_layer_m=uav.layer_alt_m,
+            fuel_used=uav.fuel_used_kg,
+            fuel_capacity=self.config.fuel_capacity_kg,
+            energy_used_wh=tel.energy_used_wh if tel else None,
+            battery_remaining_frac=tel.battery_remaining_frac if tel else None,
+            assigned_threat_id=uav.threat_id,
+            last_telemetry_s=uav.last_seen_s,
+        )
+
+    def snapshot(self) -> MissionSnapshot:
+        return MissionSnapshot(
+            time_s=self.time_s,
+            phase=self.phase,
+            uavs=tuple(self.uav_state(u) for u in self.uavs.values()),
+            convoy=self.convoy.state(),
+            threats=tuple(self.threats.values()),
+            protection=self.protection.status(self),
+            last_decision=self.decisions[-1] if self.decisions else None,
+            geofence=self.config.geofence,
+            replans=self.replans,
+        )

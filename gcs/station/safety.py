@@ -1,0 +1,58 @@
+"""Safety layers of the mission rules: lost links and the fuel reserve.
+
+* A UAV whose telemetry stops for ``link_timeout_s`` (mission clock), or that reports its link
+  down, is ``lost``: out of the protection schedule (the others are re-phased) and out of
+  dispatch; its threat goes back to the queue.  When its link comes back it flies back to the
+  convoy (``returning``) and rejoins.
+* A UAV whose integrated fuel reaches ``(1 - fuel_reserve_frac)`` of its capacity returns to
+  launch; its threat goes back to the queue.
+
+The geofence and the altitude layers are applied by :mod:`gcs.station.guidance` (every
+setpoint) and the route checks (every waypoint and re-plan).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from gcs.station.state import EventKind, UavRole
+
+if TYPE_CHECKING:
+    from gcs.station.mission import Mission
+
+_NOT_FLYING = (UavRole.STANDBY, UavRole.RETURNING_TO_LAUNCH)
+
+
+def check_links(m: Mission) -> None:
+    timeout = m.config.link_timeout_s
+    for uav in m.uavs.values():
+        if uav.role in _NOT_FLYING or uav.last_seen_s is None:
+            continue
+        stale = m.time_s - uav.last_seen_s > timeout
+        down = stale or (uav.tel is not None and not uav.tel.link_ok)
+        if down and uav.link_ok:
+            uav.link_ok = False
+            silent = m.time_s - uav.last_seen_s
+            m.emit(EventKind.LINK_LOST,
+                   f"{uav.uav_id}: link lost (no telemetry for {silent:.1f} s); it leaves the "
+                   "protection and dispatch", uav_id=uav.uav_id, silent_s=silent)
+            m.requeue_threat_of(uav)
+            m._set_role(uav, UavRole.LOST, "link lost")
+        elif not down and not uav.link_ok:
+            uav.link_ok = True
+            m.emit(EventKind.LINK_RESTORED, f"{uav.uav_id}: link restored", uav_id=uav.uav_id)
+            if uav.tel is not None and uav.tel.in_air:
+                m._set_role(uav, UavRole.RETURNING, "link restored, rejoining the convoy")
+
+
+def check_fuel(m: Mission) -> None:
+    cfg = m.config
+    limit = (1.0 - cfg.fuel_reserve_frac) * cfg.fuel_capacity_kg
+    for uav in m.uavs.values():
+        if uav.role in (*_NOT_FLYING, UavRole.LOST) or uav.fuel_used_kg < limit:
+            continue
+        m.emit(EventKind.FUEL_RESERVE,
+               f"{uav.uav_id} reached its fuel reserve ({uav.fuel_used_kg:.3f} of "
+               f"{cfg.fuel_capacity_kg:.3f} kg used) and returns to launch",
+               uav_id=uav.uav_id, fuel_used_kg=uav.fuel_used_kg)
+        m._send_home(uav, "fuel reserve")

@@ -1,0 +1,300 @@
+"""The station: the mission rules driven by asyncio, against any set of ``Vehicle`` objects.
+
+:class:`Station` implements :class:`gcs.station.facade.MissionFacade`.  ``await station.run()``
+owns, inside one ``asyncio.TaskGroup``, a telemetry reader and a command worker per vehicle and
+the control loop (one ``Mission.tick`` per clock tick: 10 Hz of mission time).  The same class
+runs flown (MAVSDK vehicles, :class:`~gcs.station.clock.VehicleClock`) and fast (in-process
+simulated vehicles, :class:`~gcs.station.clock.SimulatedClock`): there is one copy of the rules.
+
+Every change of the mission (operator input or tick) is written to the store *before* the call
+returns and before any command is sent; events then go to subscribers.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections.abc import AsyncIterator, Callable, Mapping, Sequence
+
+from gcs.errors import GcsError, InputError, VehicleError
+from gcs.geo import EnuPoint, LocalFrame
+from gcs.station.actions import Follow, Hold, Launch, ReturnToLaunch, UploadMission, VehicleCommand
+from gcs.station.clock import MissionClock
+from gcs.station.mission import Mission
+from gcs.station.resume import restore_mission
+from gcs.station.state import (
+    CommandKind,
+    Decision,
+    Event,
+    EventKind,
+    Geofence,
+    MissionPhase,
+    MissionSnapshot,
+    Threat,
+)
+from gcs.station.store import MissionStore
+from gcs.vehicles.base import Vehicle
+
+log = logging.getLogger(__name__)
+
+SUBSCRIBER_BACKLOG = 1000
+COMMAND_TIMEOUT_S = 120.0  # wall seconds for one long command (take-off, mission upload)
+SETPOINT_TIMEOUT_S = 2.0
+TickHook = Callable[[Mission, float], None]  # scenario player, recorder: run after each tick
+
+
+class _Finished(Exception):
+    """Raised by the control loop to end ``run`` (caught there)."""
+
+
+class Station:
+    def __init__(
+        self,
+        mission: Mission,
+        vehicles: Mapping[str, Vehicle],
+        store: MissionStore,
+        clock: MissionClock,
+        frame: LocalFrame,
+        *,
+        hooks: Sequence[TickHook] = (),
+        stop_when: Callable[[Mission], bool] | None = None,
+        resume: bool = True,
+    ) -> None:
+        self.mission = mission
+        self.vehicles = dict(vehicles)
+        self.store = store
+        self.clock = clock
+        self._frame = frame
+        self.hooks = list(hooks)
+        self.stop_when = stop_when
+        self._lock = asyncio.Lock()
+        self._subscribers: list[asyncio.Queue[Event | None]] = []
+        self._setpoints: dict[str, Follow] = {}
+        self._queues: dict[str, list[VehicleCommand]] = {v: [] for v in self.vehicles}
+        self._wake: dict[str, asyncio.Event] = {v: asyncio.Event() for v in self.vehicles}
+        self.ticks = 0
+        if resume:
+            restore_mission(mission, store.load())
+            self._commit()
+
+    # ---- the loops -------------------------------------------------------------------------
+
+    async def run(self) -> None:
+        """Run until ``stop_when`` says so (or forever); cancel to stop."""
+        try:
+            async with asyncio.TaskGroup() as tg:
+                for vid, vehicle in self.vehicles.items():
+                    tg.create_task(self._read_telemetry(vehicle), name=f"telemetry-{vid}")
+                    tg.create_task(self._work(vid, vehicle), name=f"commands-{vid}")
+                tg.create_task(self._control_loop(), name="control")
+        except* _Finished:
+            pass
+        finally:
+            for q in self._subscribers:
+                with contextlib.suppress(asyncio.QueueFull):
+                    q.put_nowait(None)
+
+    async def _control_loop(self) -> None:
+        while True:
+            await self.clock.next_tick()
+            async with self._lock:
+                now = self.clock.now_s()
+                self.mission.tick(now)
+                for hook in self.hooks:
+                    hook(self.mission, now)
+                self._commit()
+                self.ticks += 1
+            if self.stop_when is not None and self.stop_when(self.mission):
+                raise _Finished
+
+    async def _read_telemetry(self, vehicle: Vehicle) -> None:
+        async for tel in vehicle.telemetry():
+            self.mission.on_telemetry(self.clock.observe(tel))
+
+    async def _work(self, vid: str, vehicle: Vehicle) -> None:
+        wake = self._wake[vid]
+        while True:
+            await wake.wait()
+            wake.clear()
+            while self._queues[vid] or vid in self._setpoints:
+                if self._queues[vid]:
+                    cmd: VehicleCommand = self._queues[vid].pop(0)
+                else:
+                    cmd = self._setpoints.pop(vid)
+                await self._execute(vehicle, cmd)
+
+    async def _execute(self, vehicle: Vehicle, cmd: VehicleCommand) -> None:
+        timeout = SETPOINT_TIMEOUT_S if isinstance(cmd, Follow) else COMMAND_TIMEOUT_S
+        try:
+            async with asyncio.timeout(timeout):
+                if isinstance(cmd, Follow):
+                    await vehicle.follow(cmd.setpoint)
+                elif isinstance(cmd, Launch):
+                    await vehicle.arm()
+                    await vehicle.takeoff(cmd.altitude_m)
+                elif isinstance(cmd, UploadMission):
+                    await vehicle.upload_mission(cmd.waypoints, cmd.speed_m_s)
+                    await vehicle.start_mission()
+                elif isinstance(cmd, Hold):
+                    await vehicle.hold()
+                elif isinstance(cmd, ReturnToLaunch):
+                    await vehicle.return_to_launch()
+        except (VehicleError, TimeoutError) as exc:
+            if isinstance(cmd, Follow):
+                log.debug("%s: setpoint failed: %s", vehicle.vehicle_id, exc)
+                return
+            async with self._lock:
+                self.mission.emit(
+                    EventKind.VEHICLE_ERROR,
+                    f"{vehicle.vehicle_id}: {type(cmd).__name__} failed: {exc or 'timed out'}",
+                    vehicle_id=vehicle.vehicle_id, command=type(cmd).__name__,
+                )
+                self._commit()
+
+    def _commit(self) -> None:
+        """Persist what the mission produced, then publish events and queue commands."""
+        out = self.mission.drain()
+        stored = self.store.write(out.events, out.threats, out.decisions, out.meta)
+        for ev in stored:
+            self._publish(ev)
+        for cmd in out.commands:
+            vid = cmd.vehicle_id
+            if vid not in self._queues:
+                continue
+            if isinstance(cmd, Follow):
+                self._setpoints[vid] = cmd
+            else:
+                self._queues[vid].append(cmd)
+            self._wake[vid].set()
+
+    def _publish(self, ev: Event) -> None:
+        for q in list(self._subscribers):
+            try:
+                q.put_nowait(ev)
+            except asyncio.QueueFull:
+                self._subscribers.remove(q)
+
+    # ---- MissionFacade: reads --------------------------------------------------------------
+
+    @property
+    def frame(self) -> LocalFrame:
+        return self._frame
+
+    @property
+    def geofence(self) -> Geofence:
+        return self.mission.config.geofence
+
+    def snapshot(self) -> MissionSnapshot:
+        return self.mission.snapshot()
+
+    def threat(self, threat_id: str) -> Threat:
+        t = self.mission.threats.get(threat_id)
+        if t is None:
+            raise InputError(f"there is no threat {threat_id!r}")
+        return t
+
+    def decisions(self, *, offset: int = 0, limit: int = 100) -> Sequence[Decision]:
+        _check_page(offset, limit)
+        return self.mission.decisions[offset : offset + limit]
+
+    def events(
+        self,
+        kind: EventKind | None = None,
+        since_s: float | None = None,
+        until_s: float | None = None,
+        offset: int = 0,
+        limit: int = 100,
+    ) -> Sequence[Event]:
+        _check_page(offset, limit)
+        return self.store.events(kind, since_s, until_s, offset, limit)
+
+    async def subscribe(self) -> AsyncIterator[Event]:
+        q: asyncio.Queue[Event | None] = asyncio.Queue(maxsize=SUBSCRIBER_BACKLOG)
+        self._subscribers.append(q)
+        try:
+            while True:
+                ev = await q.get()
+                if ev is None:
+                    return
+                yield ev
+        finally:
+            if q in self._subscribers:
+                self._subscribers.remove(q)
+
+    # ---- MissionFacade: writes -------------------------------------------------------------
+
+    async def report_threat(
+        self, position: EnuPoint, note: str | None = None, idempotency_key: str | None = None
+    ) -> Threat:
+        return await self.report_threat_from(position, note, idempotency_key, "operator")
+
+    async def report_threat_from(
+        self, position: EnuPoint, note: str | None, idempotency_key: str | None, source: str
+    ) -> Threat:
+        async with self._lock:
+            if idempotency_key is not None:
+                if len(idempotency_key) > 200:
+                    raise InputError("an idempotency key is limited to 200 characters")
+                known = self.store.threat_by_idempotency_key(idempotency_key)
+                if known is not None:
+                    return self.mission.threats.get(known.threat_id, known)
+            threat = self.mission.report_threat(position, note, idempotency_key, source)
+            self._commit()
+            return threat
+
+    async def report_inspection(self, threat_id: str, persistent: bool) -> Threat:
+        async with self._lock:
+            threat = self.mission.report_inspection(threat_id, persistent)
+            self._commit()
+            return threat
+
+    async def withdraw_threat(self, threat_id: str) -> Threat:
+        async with self._lock:
+            threat = self.mission.withdraw_threat(threat_id)
+            self._commit()
+            return threat
+
+    async def _edit(self, op: str, index: int | None, position: EnuPoint | None
+                    ) -> tuple[EnuPoint, ...]:
+        async with self._lock:
+            route = self.mission.edit_route(op, index, position)
+            self._commit()
+            return route
+
+    async def append_waypoint(self, position: EnuPoint) -> tuple[EnuPoint, ...]:
+        return await self._edit("append", None, position)
+
+    async def insert_waypoint(self, index: int, position: EnuPoint) -> tuple[EnuPoint, ...]:
+        return await self._edit("insert", index, position)
+
+    async def replace_waypoint(self, index: int, position: EnuPoint) -> tuple[EnuPoint, ...]:
+        return await self._edit("replace", index, position)
+
+    async def remove_waypoint(self, index: int) -> tuple[EnuPoint, ...]:
+        return await self._edit("remove", index, None)
+
+    async def command(self, kind: CommandKind) -> MissionSnapshot:
+        try:
+            kind = CommandKind(kind)
+        except ValueError:
+            names = ", ".join(k.value for k in CommandKind)
+            raise InputError(f"unknown command {kind!r}: use one of {names}") from None
+        async with self._lock:
+            self.mission.operator_command(kind)
+            self._commit()
+            return self.mission.snapshot()
+
+    @property
+    def finished(self) -> bool:
+        return self.mission.phase == MissionPhase.COMPLETE
+
+
+def _check_page(offset: int, limit: int) -> None:
+    if offset < 0:
+        raise InputError("offset must be 0 or more")
+    if not 1 <= limit <= 1000:
+        raise InputError("limit must be between 1 and 1000")
+
+
+__all__ = ["GcsError", "Station"]
