@@ -39,8 +39,9 @@ def copter_power_w(p: CopterParams, speed_h_m_s: float, vu_m_s: float, on_ground
     return p.base_power_w + p.hover_power_w + p.speed2_power_w_s2_m2 * speed_h_m_s**2 + climb
 
 
-def _to_point(p: CopterParams, s: State, dx: float, dy: float, speed_limit: float, dt_s: float
+def _to_point(p: CopterParams, dx: float, dy: float, speed_limit: float, dt_s: float
               ) -> tuple[float, float]:
+    """Horizontal velocity toward a point (dx, dy) away: square-root braking profile."""
     dist = math.hypot(dx, dy)
     if dist < 1e-9:
         return 0.0, 0.0
@@ -75,7 +76,7 @@ def _loiter_velocity(p: CopterParams, s: State, t: Loiter, dt_s: float) -> tuple
     ry = s.y_m - t.cy_m
     dist = math.hypot(rx, ry)
     if t.radius_m < 1.0 or dist < 1e-6:
-        return _to_point(p, s, -rx, -ry, p.max_speed_m_s, dt_s)
+        return _to_point(p, -rx, -ry, p.max_speed_m_s, dt_s)
     ux, uy = rx / dist, ry / dist
     speed = min(p.max_speed_m_s, math.sqrt(LOITER_ACCEL_SHARE * p.max_accel_m_s2 * t.radius_m))
     if t.speed_m_s is not None:
@@ -112,7 +113,7 @@ def step_copter(p: CopterParams, s: State, t: Target, dt_s: float) -> State:
         yaw_goal = t.yaw_rad
         coupled = True
     elif isinstance(t, PosVelTarget):
-        cx, cy = _to_point(p, s, t.x_m - s.x_m, t.y_m - s.y_m, p.max_speed_m_s, dt_s)
+        cx, cy = _to_point(p, t.x_m - s.x_m, t.y_m - s.y_m, p.max_speed_m_s, dt_s)
         vx_d, vy_d = t.ve_m_s + cx, t.vn_m_s + cy
         vz_d = t.vu_m_s + sqrt_controller(t.alt_m - s.alt_m, p.pos_z_gain_1_s, accel_z, dt_s)
         yaw_goal = t.yaw_rad

@@ -11,8 +11,9 @@ climb angle is small), so the radius bound holds exactly in the horizontal plane
 Guidance: a course-rate command ``omega``, turned into the bank of a coordinated turn
 ``atan(v omega / g)``.  Loiter uses a Lyapunov vector field about the centre (Nelson et al.,
 "Vector field path following for miniature air vehicles", 2007) with its exact feed-forward
-term, flown at ``max(radius, min turn radius)``; GoTo turns toward the point.  Altitude is a
-square-root climb-rate controller limited to ``[-sink_m_s, climb_m_s]``.
+term, flown at ``max(radius, min turn radius)``; GoTo turns toward the point, or flies straight
+on while the point is inside its turn circle (so it never orbits a point it cannot reach).
+Altitude is a square-root climb-rate controller limited to ``[-sink_m_s, climb_m_s]``.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from sitl.physics_model import (
 
 LOITER_RADIUS_MARGIN = 1.03  # fly at least this times the minimum turn radius (bank headroom)
 MIN_GUIDANCE_DIST_M = 1.0
+GOTO_TURN_MARGIN = 1.2  # GoTo treats a point inside this times its turn radius as unreachable
 LAND_AIRSPEED_FACTOR = 1.2  # approach at this times airspeed_min (clamped to the range)
 
 
@@ -69,6 +71,14 @@ def _course_to_point(p: PlaneParams, s: State, px: float, py: float) -> float:
     err = wrap_pi(math.atan2(dy, dx) - s.heading_rad)
     v = s.airspeed_m_s
     r_min = p.min_turn_radius_m(v)
+    # a point inside the turn circle on its side cannot be reached by turning: fly straight on
+    # until it is outside (a Dubins vehicle's way round), then turn onto it
+    r_turn = GOTO_TURN_MARGIN * r_min
+    side = 1.0 if err > 0.0 else -1.0
+    tcx = s.x_m - side * r_turn * math.sin(s.heading_rad)
+    tcy = s.y_m + side * r_turn * math.cos(s.heading_rad)
+    if math.hypot(px - tcx, py - tcy) < r_turn:
+        return 0.0
     return p.course_gain_1_s * err + v * math.sin(err) / max(dist, r_min)
 
 

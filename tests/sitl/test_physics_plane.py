@@ -251,3 +251,18 @@ def test_roll_sign_is_right_wing_down_for_a_clockwise_turn(clockwise: bool) -> N
     assert (s.roll_rad > 0.0) == clockwise
     assert s.roll_rad == pytest.approx((1 if clockwise else -1) * math.atan(
         s.airspeed_m_s**2 / (GRAVITY_M_S2 * 100.0)), rel=0.02)
+
+
+@settings(max_examples=25, deadline=None)
+@given(distance_m=st.floats(5.0, 400.0), bearing=st.floats(-math.pi, math.pi),
+       speed_m_s=st.sampled_from([10.0, 16.0, 22.0]))
+def test_goto_reaches_any_point_even_inside_its_turn_circle(
+        distance_m: float, bearing: float, speed_m_s: float) -> None:
+    """A point inside the turn circle cannot be reached by turning at once: the plane flies
+    on until it can (the Dubins way), instead of orbiting the point for ever."""
+    px, py = distance_m * math.cos(bearing), distance_m * math.sin(bearing)
+    r_min = PARAMS.min_turn_radius_m(speed_m_s)
+    # straight out of the circle, a full turn, and the distance, at the commanded speed
+    budget_s = (distance_m + 2.0 * math.pi * 1.2 * r_min + 4.0 * r_min) / speed_m_s + 20.0
+    states = run(flying(airspeed_m_s=speed_m_s), GoTo(px, py, 100.0, speed_m_s), 0.05, budget_s)
+    assert min(math.hypot(s.x_m - px, s.y_m - py) for s in states) < 2.0
