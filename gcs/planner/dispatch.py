@@ -43,6 +43,7 @@ from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
+from scipy.spatial import cKDTree
 
 from gcs.planner.fuel import FuelModel
 from gcs.planner.route import Route, ThreatAhead, intercept_times_s, threats_ahead
@@ -115,9 +116,7 @@ def round_trip_times_s(
     threat = np.asarray(threat_m, dtype=np.float64).reshape(2)
     outbound = np.hypot(*(pos - threat).T) / dispatch_speed_m_s + inspection_time_s
     arc_then = convoy_arc_m + convoy_speed_m_s * outbound
-    back = intercept_times_s(
-        route, np.broadcast_to(threat, pos.shape), arc_then, convoy_speed_m_s, dispatch_speed_m_s
-    )
+    back = intercept_times_s(route, threat, arc_then, convoy_speed_m_s, dispatch_speed_m_s)
     out: FloatArray = outbound + back
     return out
 
@@ -132,8 +131,12 @@ def rejoin_times_s(
 ) -> FloatArray:
     """``S_j``: 0 for an escorting UAV, else the time to intercept the convoy at ``Va``."""
     pos = np.asarray(positions_m, dtype=np.float64).reshape(-1, 2)
-    times = intercept_times_s(route, pos, convoy_arc_m, convoy_speed_m_s, dispatch_speed_m_s)
-    out: FloatArray = np.where(np.asarray(escorting, dtype=bool), 0.0, times)
+    away = ~np.asarray(escorting, dtype=bool).reshape(-1)
+    out: FloatArray = np.zeros(pos.shape[0])
+    if np.any(away):
+        out[away] = intercept_times_s(
+            route, pos[away], convoy_arc_m, convoy_speed_m_s, dispatch_speed_m_s
+        )
     return out
 
 
@@ -261,8 +264,10 @@ def decide_dispatch(
         raise ValueError("safety_margin_s must be finite and non-negative.")
     if not (math.isfinite(inspection_time_s) and inspection_time_s >= 0.0):
         raise ValueError("inspection_time_s must be finite and non-negative.")
-    q_a = float(fuel_model.rate(dispatch_speed_m_s, weight_kg, altitude_m))
-    q_g = float(fuel_model.rate(convoy_speed_m_s, weight_kg, altitude_m))
+    rates = np.asarray(
+        fuel_model.rate(np.array([dispatch_speed_m_s, convoy_speed_m_s]), weight_kg, altitude_m)
+    )
+    q_a, q_g = float(rates[0]), float(rates[1])
     n = team.roles.shape[0]
     nan = np.full(n, np.nan)
     considered = threats_ahead(
@@ -275,16 +280,27 @@ def decide_dispatch(
     uninspectable: list[UninspectableThreat] = []
     target: ThreatAhead | None = None
     in_time = np.zeros(free_idx.shape[0], dtype=bool)
-    for threat in considered:
-        done = np.hypot(pos[:, 0] - threat.x_m, pos[:, 1] - threat.y_m) / dispatch_speed_m_s
-        done = done + inspection_time_s
-        arrival = threat.ahead_m / convoy_speed_m_s
-        ok = done <= arrival - safety_margin_s
-        if not np.any(ok):
-            earliest = float(np.min(done)) if done.size else math.inf
-            uninspectable.append(UninspectableThreat(threat, arrival, earliest))
-        elif target is None:
-            target, in_time = threat, ok
+    if considered:
+        # Earliest finish of an inspection per threat: nearest free UAV (k-d tree, exact).
+        txy = np.array([(t.x_m, t.y_m) for t in considered])
+        if free_idx.size:
+            nearest_m, _ = cKDTree(pos).query(txy)
+            earliest = np.asarray(nearest_m) / dispatch_speed_m_s + inspection_time_s
+        else:
+            earliest = np.full(len(considered), math.inf)
+        arrival = np.array([t.ahead_m for t in considered]) / convoy_speed_m_s
+        late = earliest > arrival - safety_margin_s
+        for k in np.flatnonzero(~late).tolist():
+            dist = np.hypot(pos[:, 0] - txy[k, 0], pos[:, 1] - txy[k, 1])
+            ok = dist / dispatch_speed_m_s + inspection_time_s <= arrival[k] - safety_margin_s
+            if np.any(ok):
+                target, in_time = considered[k], ok
+                break
+            late[k] = True  # a last-bit rounding difference between the tree and hypot
+        uninspectable = [
+            UninspectableThreat(considered[k], float(arrival[k]), float(earliest[k]))
+            for k in np.flatnonzero(late).tolist()
+        ]
     fuel_ok = q_a > q_g
     if target is None:
         return DispatchDecision(

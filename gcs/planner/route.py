@@ -92,16 +92,17 @@ class Route:
         Ties (equally close segments) go to the smallest arc length.
         """
         p = _points("points_m", points_m)
-        a = self.waypoints_m[:-1]
-        d = np.diff(self.waypoints_m, axis=0)
+        ax, ay = self.waypoints_m[:-1, 0], self.waypoints_m[:-1, 1]
+        dx, dy = np.diff(self.waypoints_m[:, 0]), np.diff(self.waypoints_m[:, 1])
         seg_len = np.diff(self.cumulative_m)
-        rel = p[:, None, :] - a[None, :, :]
-        t = np.clip(np.einsum("nkj,kj->nk", rel, d) / seg_len**2, 0.0, 1.0)
-        closest = a[None, :, :] + t[..., None] * d[None, :, :]
-        dist = np.hypot(*(p[:, None, :] - closest).transpose(2, 0, 1))
-        best = np.argmin(dist, axis=1)
+        rx, ry = p[:, 0:1] - ax, p[:, 1:2] - ay
+        t = np.clip((rx * dx + ry * dy) / seg_len**2, 0.0, 1.0)
+        ex, ey = rx - t * dx, ry - t * dy
+        dist_sq = ex * ex + ey * ey
+        best = np.argmin(dist_sq, axis=1)
         rows = np.arange(p.shape[0])
         arc = self.cumulative_m[best] + t[rows, best] * seg_len[best]
+        dist = np.sqrt(dist_sq)
         return arc, dist[rows, best]
 
     def convoy_arc_m(
@@ -171,17 +172,16 @@ def threats_ahead(
     ok = (ahead >= 0.0) & (ahead <= detection_range_m) & (offset <= corridor_half_width_m)
     idx = np.flatnonzero(ok)
     idx = idx[np.argsort(ahead[idx], kind="stable")][:max_threats]
-    return tuple(
-        ThreatAhead(
-            int(i),
-            float(pts[i, 0]),
-            float(pts[i, 1]),
-            float(arc[i]),
-            float(ahead[i]),
-            float(offset[i]),
-        )
-        for i in idx
+    rows = zip(
+        idx.tolist(),
+        pts[idx, 0].tolist(),
+        pts[idx, 1].tolist(),
+        arc[idx].tolist(),
+        ahead[idx].tolist(),
+        offset[idx].tolist(),
+        strict=True,
     )
+    return tuple(ThreatAhead(*row) for row in rows)
 
 
 def _stable_positive_root(a: FloatArray, b: FloatArray, c_neg: FloatArray) -> FloatArray:
@@ -213,32 +213,53 @@ def intercept_times_s(
     if not (math.isfinite(convoy_speed_m_s) and 0.0 <= convoy_speed_m_s < uav_speed_m_s):
         raise ValueError("convoy_speed_m_s must be finite, non-negative and below the UAV speed.")
     p = _points("starts_m", starts_m)
-    s0 = np.broadcast_to(
-        np.clip(np.asarray(convoy_arc_m, dtype=np.float64), 0.0, route.length_m), (p.shape[0],)
-    )
+    arcs = np.clip(np.atleast_1d(np.asarray(convoy_arc_m, dtype=np.float64)), 0.0, route.length_m)
+    n = max(p.shape[0], arcs.shape[0])
+    if arcs.ndim != 1 or p.shape[0] not in (1, n) or arcs.shape[0] not in (1, n):
+        raise ValueError("starts_m and convoy_arc_m must have one entry or one per UAV each.")
+    s0 = np.broadcast_to(arcs, (n,))
+    px, py = p[:, 0:1], p[:, 1:2]
     va, vg = uav_speed_m_s, convoy_speed_m_s
+    wx, wy = route.waypoints_m[:, 0], route.waypoints_m[:, 1]
     if vg == 0.0:
-        out: FloatArray = np.hypot(*(p - route.point_at(s0)).T) / va
-        return out
+        c = route.point_at(s0)
+        out: FloatArray = np.sqrt((px[:, 0] - c[:, 0]) ** 2 + (py[:, 0] - c[:, 1]) ** 2) / va
+        return np.broadcast_to(out, (n,)).copy()
     cum = route.cumulative_m
-    wps = route.waypoints_m
-    # Gap at t = 0 and at the times the convoy reaches each later waypoint (n, K).
-    t_k = np.maximum((cum[None, :] - s0[:, None]) / vg, 0.0)
-    gap_k = np.hypot(*(p[:, None, :] - wps[None, :, :]).transpose(2, 0, 1)) - va * t_k
-    gap_k = np.where(cum[None, :] > s0[:, None], gap_k, np.inf)
-    gap0 = np.hypot(*(p - route.point_at(s0)).T)
-    met_at = np.argmax(gap_k <= 0.0, axis=1)
-    met = np.take_along_axis(gap_k, met_at[:, None], axis=1)[:, 0] <= 0.0
-    # Segment in which the sign changes: the one ending at waypoint met_at.
-    seg = np.clip(met_at - 1, 0, wps.shape[0] - 2)
-    a = wps[seg]
-    d = wps[seg + 1] - a
-    u = d / np.hypot(d[:, 0], d[:, 1])[:, None]
-    q = p - (a + u * (s0 - cum[seg])[:, None])
-    uq = np.einsum("nj,nj->n", u, q)
+    # Gap |p - c(t)| - Va t at the times the convoy reaches each waypoint ahead of it (n, K);
+    # it is strictly decreasing in t, so the first waypoint with gap <= 0 ends the segment
+    # on which the UAV meets the convoy.
+    k_lo = int(np.searchsorted(cum, np.min(s0), side="right"))
+    k_hi = cum.shape[0]
+    if k_hi - k_lo > 64:
+        # Long routes: only waypoints up to the latest possible meeting point matter, since
+        # the UAV meets the convoy by |p - c(s0)| / (Va - Vg) at the latest.
+        c0 = route.point_at(s0)
+        reach = np.sqrt((px[:, 0] - c0[:, 0]) ** 2 + (py[:, 0] - c0[:, 1]) ** 2) / (va - vg)
+        latest_s = float(np.max(s0 + vg * reach))
+        k_hi = min(int(np.searchsorted(cum, latest_s, side="left")) + 2, k_hi)
+    cols = slice(k_lo, max(k_hi, k_lo))
+    t_k = (cum[None, cols] - s0[:, None]) * (1.0 / vg)
+    gap_k = np.sqrt((px - wx[cols]) ** 2 + (py - wy[cols]) ** 2) - va * t_k
+    met_mask = (gap_k <= 0.0) & (t_k > 0.0)
+    rows = np.arange(n)
+    if met_mask.shape[1] == 0:
+        met_at = np.zeros(n, dtype=np.intp)
+        met = np.zeros(n, dtype=bool)
+    else:
+        local = np.argmax(met_mask, axis=1)
+        met = met_mask[rows, local]
+        met_at = local + k_lo
+    seg = np.clip(met_at - 1, 0, wx.shape[0] - 2)
+    seg_len = cum[seg + 1] - cum[seg]
+    ux, uy = (wx[seg + 1] - wx[seg]) / seg_len, (wy[seg + 1] - wy[seg]) / seg_len
+    along = s0 - cum[seg]
+    qx = px[:, 0] - (wx[seg] + ux * along)
+    qy = py[:, 0] - (wy[seg] + uy * along)
     t_seg = _stable_positive_root(
-        np.full(p.shape[0], va * va - vg * vg), 2.0 * vg * uq, np.einsum("nj,nj->n", q, q)
+        np.full(n, va * va - vg * vg), 2.0 * vg * (ux * qx + uy * qy), qx * qx + qy * qy
     )
-    t_end = np.hypot(*(p - wps[-1]).T) / va  # convoy already waiting at the end
+    # Not met before the end: the convoy waits at the last waypoint.
+    t_end = np.sqrt((px[:, 0] - wx[-1]) ** 2 + (py[:, 0] - wy[-1]) ** 2) / va
     out = np.where(met, t_seg, t_end)
-    return np.where(gap0 <= 0.0, 0.0, out)
+    return out

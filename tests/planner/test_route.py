@@ -127,3 +127,17 @@ def test_intercept_rejects_a_uav_no_faster_than_the_convoy() -> None:
 def test_route_rejects_bad_waypoints(waypoints: list[list[float]]) -> None:
     with pytest.raises(ValueError):
         Route.from_waypoints(waypoints)
+
+
+def test_intercept_on_a_long_winding_route_is_the_earliest_meeting() -> None:
+    # More than 64 waypoints ahead: the solver only scans up to the latest possible meeting.
+    rng = np.random.default_rng(3)
+    route = Route.from_waypoints(np.cumsum(rng.uniform(-50, 100, (300, 2)), axis=0))
+    starts = rng.uniform(-200, 3000, (40, 2))
+    arcs = rng.uniform(0, route.length_m, 40)
+    t = intercept_times_s(route, starts, arcs, 7.0, 20.0)
+    met = route.convoy_position(arcs, 7.0, t)
+    np.testing.assert_allclose(np.hypot(*(starts - met).T), 20.0 * t, atol=1e-7)
+    for i in range(0, 40, 8):
+        brute, step = _brute_force_intercept(route, starts[i], float(arcs[i]), 7.0, 20.0)
+        assert brute - step <= t[i] <= brute + 1e-12
