@@ -99,7 +99,8 @@ class ProtectionOrbit:
         angle = self.entry_angle_rad + sign * self.speed_m_s * elapsed / self.radius_m
         x = self.center_x_m + self.radius_m * np.cos(angle)
         y = self.center_y_m + self.radius_m * np.sin(angle)
-        heading = np.mod(angle + sign * 0.5 * math.pi, 2.0 * math.pi)
+        tangent = angle + sign * 0.5 * math.pi
+        heading = np.arctan2(np.sin(tangent), np.cos(tangent))  # (-pi, pi], as in moving.py
         return x, y, heading, self.speed_m_s * np.cos(heading), self.speed_m_s * np.sin(heading)
 
 
