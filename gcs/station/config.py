@@ -38,6 +38,7 @@ class MissionConfig:
     inspection_radius_m: float = 10.0
     inspection_time_s: float = 10.0
     keep_out_radius_m: float = 40.0
+    detour_margin_m: float = 5.0  # the detour keeps this much further out than keep-out
     dispatch_safety_margin_s: float = 5.0
     policy: str = "P"  # "P": the chapter's P when certified, else P1; "P1": always P1
     start_convoy_when_formed: bool = True

@@ -147,7 +147,9 @@ class Dispatcher:
         if len(base) < 2:
             return False
         centres = [[t.position.x_m, t.position.y_m] for t in keep]
-        radii = [t.keep_out_radius_m or cfg.keep_out_radius_m for t in keep]
+        # the rovers cut corners by up to their waypoint radius: plan with a margin
+        radii = [(t.keep_out_radius_m or cfg.keep_out_radius_m) + cfg.detour_margin_m
+                 for t in keep]
         try:
             route = Route.from_waypoints([[p.x_m, p.y_m] for p in base])
             detour = plan_detour(
@@ -169,7 +171,8 @@ class Dispatcher:
                f"{detour.added_length_m:+.0f} m",
                ok=True, reason=reason, route=[[p.x_m, p.y_m] for p in new],
                added_length_m=detour.added_length_m,
-               keep_out=[[c[0], c[1], r] for c, r in zip(centres, radii, strict=True)])
+               keep_out=[[c[0], c[1], t.keep_out_radius_m] for c, t in zip(centres, keep,
+                                                                           strict=True)])
         return bool(detour.leave_arc_m)
 
     def _base_route(self, m: Mission) -> list[EnuPoint]:

@@ -451,6 +451,7 @@ class Mission:
             self.emit(EventKind.TEAM_FORMED,
                       f"team of {len(escorts)} formed in {mode.value} protection",
                       mode=mode.value, team=escorts)
+            self._dispatch_pending = True  # threats seen while launching can be sent now
             if self.phase == MissionPhase.LAUNCHING:
                 if self.config.start_convoy_when_formed:
                     self.start_convoy()
