@@ -138,7 +138,7 @@ def _shape(situation: AssignInput, arc: float, d: DispatchDecision) -> dict[str,
         "fuel_condition_holds": d.fuel_condition_holds,
         "q_dispatch_kg_s": d.q_dispatch_kg_s,
         "q_escort_kg_s": d.q_escort_kg_s,
-        "threats_considered": [threat_ids[t.index] for t in d.threats_considered],
+        "threats_considered": [threat_ids[i] for i in d.threats_considered.indices.tolist()],
         "cannot_be_inspected_in_time": [
             {
                 "id": threat_ids[u.threat.index],

@@ -46,7 +46,13 @@ import numpy.typing as npt
 from scipy.spatial import cKDTree
 
 from gcs.planner.fuel import FuelModel
-from gcs.planner.route import Route, ThreatAhead, intercept_times_s, threats_ahead
+from gcs.planner.route import (
+    Route,
+    ThreatAhead,
+    ThreatWindow,
+    intercept_times_s,
+    select_threats_ahead,
+)
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -228,7 +234,7 @@ class DispatchDecision:
     fuel_condition_holds: bool
     q_dispatch_kg_s: float
     q_escort_kg_s: float
-    threats_considered: tuple[ThreatAhead, ...]
+    threats_considered: ThreatWindow
     uninspectable: tuple[UninspectableThreat, ...]
     round_trip_times_s: FloatArray
     rejoin_times_s: FloatArray
@@ -270,7 +276,7 @@ def decide_dispatch(
     q_a, q_g = float(rates[0]), float(rates[1])
     n = team.roles.shape[0]
     nan = np.full(n, np.nan)
-    considered = threats_ahead(
+    considered = select_threats_ahead(
         route, threats_m, convoy_arc_m, detection_range_m, max_threats, corridor_half_width_m
     )
     free = team.free
@@ -280,25 +286,25 @@ def decide_dispatch(
     uninspectable: list[UninspectableThreat] = []
     target: ThreatAhead | None = None
     in_time = np.zeros(free_idx.shape[0], dtype=bool)
-    if considered:
+    if len(considered):
         # Earliest finish of an inspection per threat: nearest free UAV (k-d tree, exact).
-        txy = np.array([(t.x_m, t.y_m) for t in considered])
+        txy = considered.positions_m
         if free_idx.size:
             nearest_m, _ = cKDTree(pos).query(txy)
             earliest = np.asarray(nearest_m) / dispatch_speed_m_s + inspection_time_s
         else:
             earliest = np.full(len(considered), math.inf)
-        arrival = np.array([t.ahead_m for t in considered]) / convoy_speed_m_s
+        arrival = considered.ahead_m / convoy_speed_m_s
         late = earliest > arrival - safety_margin_s
         for k in np.flatnonzero(~late).tolist():
             dist = np.hypot(pos[:, 0] - txy[k, 0], pos[:, 1] - txy[k, 1])
             ok = dist / dispatch_speed_m_s + inspection_time_s <= arrival[k] - safety_margin_s
             if np.any(ok):
-                target, in_time = considered[k], ok
+                target, in_time = considered.threat(k), ok
                 break
             late[k] = True  # a last-bit rounding difference between the tree and hypot
         uninspectable = [
-            UninspectableThreat(considered[k], float(arrival[k]), float(earliest[k]))
+            UninspectableThreat(considered.threat(k), float(arrival[k]), float(earliest[k]))
             for k in np.flatnonzero(late).tolist()
         ]
     fuel_ok = q_a > q_g

@@ -147,14 +147,47 @@ class ThreatAhead:
     offset_m: float
 
 
-def threats_ahead(
+@dataclass(frozen=True, eq=False)
+class ThreatWindow:
+    """The threats ahead as arrays, ordered along the route (closest first).
+
+    ``indices`` are positions in the caller's list; the other arrays are as in
+    :class:`ThreatAhead`.  Use :meth:`threat` or :meth:`as_tuple` for records.
+    """
+
+    indices: npt.NDArray[np.intp]
+    positions_m: FloatArray
+    arc_m: FloatArray
+    ahead_m: FloatArray
+    offset_m: FloatArray
+
+    def __len__(self) -> int:
+        return int(self.indices.shape[0])
+
+    def threat(self, k: int) -> ThreatAhead:
+        """The ``k``-th threat along the route as a record."""
+        return ThreatAhead(
+            int(self.indices[k]),
+            float(self.positions_m[k, 0]),
+            float(self.positions_m[k, 1]),
+            float(self.arc_m[k]),
+            float(self.ahead_m[k]),
+            float(self.offset_m[k]),
+        )
+
+    def as_tuple(self) -> tuple[ThreatAhead, ...]:
+        """All threats as records, in route order."""
+        return tuple(self.threat(k) for k in range(len(self)))
+
+
+def select_threats_ahead(
     route: Route,
     threats_m: npt.ArrayLike,
     convoy_arc_m: float,
     detection_range_m: float,
     max_threats: int,
     corridor_half_width_m: float = math.inf,
-) -> tuple[ThreatAhead, ...]:
+) -> ThreatWindow:
     """A1 + A2: threats with ``0 <= arc - convoy_arc <= D`` (and within the corridor), the
     ``max_threats`` closest along the route, ordered along it (closest first)."""
     if not (math.isfinite(detection_range_m) and detection_range_m > 0.0):
@@ -165,23 +198,29 @@ def threats_ahead(
         raise ValueError("corridor_half_width_m must be positive.")
     pts = np.asarray(threats_m, dtype=np.float64)
     if pts.size == 0:
-        return ()
+        empty = np.zeros(0)
+        return ThreatWindow(np.zeros(0, dtype=np.intp), np.zeros((0, 2)), empty, empty, empty)
     pts = _points("threats_m", pts)
     arc, offset = route.project(pts)
     ahead = arc - convoy_arc_m
     ok = (ahead >= 0.0) & (ahead <= detection_range_m) & (offset <= corridor_half_width_m)
     idx = np.flatnonzero(ok)
     idx = idx[np.argsort(ahead[idx], kind="stable")][:max_threats]
-    rows = zip(
-        idx.tolist(),
-        pts[idx, 0].tolist(),
-        pts[idx, 1].tolist(),
-        arc[idx].tolist(),
-        ahead[idx].tolist(),
-        offset[idx].tolist(),
-        strict=True,
-    )
-    return tuple(ThreatAhead(*row) for row in rows)
+    return ThreatWindow(idx, pts[idx], arc[idx], ahead[idx], offset[idx])
+
+
+def threats_ahead(
+    route: Route,
+    threats_m: npt.ArrayLike,
+    convoy_arc_m: float,
+    detection_range_m: float,
+    max_threats: int,
+    corridor_half_width_m: float = math.inf,
+) -> tuple[ThreatAhead, ...]:
+    """:func:`select_threats_ahead` as a tuple of records."""
+    return select_threats_ahead(
+        route, threats_m, convoy_arc_m, detection_range_m, max_threats, corridor_half_width_m
+    ).as_tuple()
 
 
 def _stable_positive_root(a: FloatArray, b: FloatArray, c_neg: FloatArray) -> FloatArray:
