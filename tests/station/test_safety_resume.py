@@ -1,0 +1,64 @@
+"""Safety and persistence on the fast path: a link cut mid-mission, a station restarted."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from gcs.station.mission import Mission
+from gcs.station.scenario_run import build_fast_station, start_escort
+from gcs.station.state import EventKind, ThreatState, UavRole
+
+from .conftest import scenario_with, shipped
+
+
+async def test_link_cut_on_the_dispatched_uav_reassigns_its_threat(tmp_path: Path) -> None:
+    s = scenario_with("figure12", {"uav_count = 2": "uav_count = 3"})
+    run = build_fast_station(s, tmp_path / "m.sqlite")
+    cut: list[str] = []
+
+    def cut_link(m: Mission, now: float) -> None:
+        for u in m.uavs.values():
+            if not cut and u.role == UavRole.DISPATCHED and u.threat_id == "T1":
+                cut.append(u.uav_id)
+                run.vehicles[u.uav_id].link_lost = True  # the fault switch
+
+    run.station.hooks.append(cut_link)
+    await start_escort(run.station)
+    await run.station.run()
+    (lost,) = cut
+    events = run.station.events(limit=1000)
+    lost_at = next(e.time_s for e in events
+                   if e.kind == EventKind.LINK_LOST and e.data["uav_id"] == lost)
+    decisions = [e for e in events if e.kind == EventKind.DECISION and e.data["threat_id"] == "T1"]
+    assert decisions[0].data["uav_id"] == lost
+    assert len(decisions) == 2 and decisions[1].data["uav_id"] != lost
+    assert decisions[1].time_s >= lost_at
+    later_teams = [e.data["team"] for e in events
+                   if e.kind == EventKind.PROTECTION_REPLANNED and e.time_s >= lost_at]
+    assert later_teams and all(lost not in team for team in later_teams)
+    assert run.station.snapshot().threats[0].state == ThreatState.CLEARED
+    assert run.station.mission.uavs[lost].role == UavRole.LOST
+
+
+async def test_killed_station_resumes_from_its_database(tmp_path: Path) -> None:
+    s = shipped("figure14")
+    db = tmp_path / "m.sqlite"
+    first = build_fast_station(s, db)
+    first.station.stop_when = lambda m: m.time_s >= 250.0  # "killed" mid-run
+    await start_escort(first.station)
+    await first.station.run()
+    before = {t.threat_id: t for t in first.station.mission.threats.values()}
+    assert 5 <= len(before) < 16
+    first.world.step(3.0)  # the vehicles keep flying while no station runs
+    second = build_fast_station(s, db, world=first.world, vehicles=first.vehicles)
+    m2 = second.station.mission
+    assert set(m2.threats) == set(before)  # nothing reported was lost
+    assert m2.phase.value == "escorting"
+    await start_escort(second.station)  # a no-op: the mission already started
+    await second.station.run()
+    after = second.station.snapshot()
+    assert len(after.threats) == 16  # scenario threats were not reported twice
+    assert all(t.state == ThreatState.CLEARED for t in after.threats)
+    kinds = [e.kind for e in second.station.events(limit=1000, offset=0)]
+    assert kinds.count(EventKind.STATION_RESUMED) == 1
+    assert after.phase.value == "complete"
