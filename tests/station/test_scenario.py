@@ -28,12 +28,12 @@ def test_unknown_key_is_rejected_with_its_name() -> None:
 
 
 def test_bad_toml_names_the_file() -> None:
-    with pytest.raises(ScenarioError, match="x.toml is not valid TOML"):
+    with pytest.raises(ScenarioError, match=r"x\.toml is not valid TOML"):
         parse_scenario("name = ", "x.toml")
 
 
 def test_route_outside_geofence_fails_before_takeoff() -> None:
-    with pytest.raises(ScenarioError, match="waypoint 2 .* outside the geofence"):
+    with pytest.raises(ScenarioError, match=r"waypoint 2 .* outside the geofence"):
         scenario_with("moving", {"[700.0, 0.0]]": "[5000.0, 0.0]]"})
 
 
@@ -45,7 +45,7 @@ def test_too_few_uavs_for_full_coverage_says_how_many_are_needed() -> None:
 
 def test_moving_minimum_team_is_three() -> None:
     s = scenario_with("moving", {"uav_count = 3": "uav_count = 2"})
-    with pytest.raises(ScenarioError, match="moving protection .* needs at least 3"):
+    with pytest.raises(ScenarioError, match=r"moving protection .* needs at least 3"):
         check_flyable(s)
 
 
