@@ -25,7 +25,7 @@ class _ArgumentParser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from gcs.commands import plan, run
+    from gcs.commands import plan, run, serve
 
     parser = _ArgumentParser(
         prog="gcs",
@@ -37,6 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_ArgumentParser)
     plan.register(sub)
+    serve.register(sub)
     run.register(sub)
     return parser
 

@@ -1,0 +1,130 @@
+"""The operators' web app: :func:`create_app` (factory) and its lifespan, which runs the station.
+
+::
+
+    app = create_app(load_settings(), token=SecretStr("..."))
+    uvicorn.run(app, host="127.0.0.1", port=8000)
+
+The lifespan opens the station (:func:`gcs.api.runtime.open_station`: built-in simulator or
+attached vehicles) and runs it under an ``asyncio.TaskGroup`` for as long as the server
+serves; on shutdown (Ctrl-C) the station is cancelled and its vehicles closed.  If the station
+stops on its own (an error), the error is logged and every request gets a 503 problem.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections.abc import AsyncIterator, Callable
+from contextlib import AbstractAsyncContextManager
+from urllib.parse import urlsplit
+
+from fastapi import FastAPI, Request, Response
+from fastapi.middleware.cors import CORSMiddleware
+from fastapi.staticfiles import StaticFiles
+from pydantic import SecretStr
+
+from gcs import __version__
+from gcs.api.auth import TokenCheck, generate_token
+from gcs.api.errors import BodySizeLimit, install_error_handlers
+from gcs.api.routes import convoy, dashboard, fleet, log, mission, threats
+from gcs.api.runtime import StationRuntime, open_station
+from gcs.api.serve_scenario import serve_scenario
+from gcs.api.stream import SnapshotCache
+from gcs.api.stream import router as stream_router
+from gcs.api.views import GeoView, SnapshotView
+from gcs.scenario import Scenario
+from gcs.settings import Settings
+
+logger = logging.getLogger(__name__)
+RuntimeFactory = Callable[[Settings, Scenario], AbstractAsyncContextManager[StationRuntime]]
+
+
+def create_app(
+    settings: Settings,
+    *,
+    token: SecretStr | None = None,
+    scenario: Scenario | None = None,
+    runtime_factory: RuntimeFactory = open_station,
+) -> FastAPI:
+    """The app for ``settings``; the token is ``token``, else ``settings.api_token``, else a
+    new one (read it back from ``app.state.token``)."""
+    the_token = token or settings.api_token or generate_token()
+    the_scenario = scenario or serve_scenario(settings)
+
+    @contextlib.asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        async with runtime_factory(settings, the_scenario) as runtime:
+            station = runtime.station
+            view = SnapshotView(GeoView(station.frame))
+            app.state.view = view
+            app.state.monitor = runtime.monitor
+            app.state.source = runtime.source
+            app.state.snapshot_cache = SnapshotCache(
+                station, view, max_age_s=0.5 / settings.stream_rate_hz)
+            app.state.station_error = None
+            app.state.facade = station
+            async with asyncio.TaskGroup() as tg:
+                task = tg.create_task(_supervise(app, runtime), name="station")
+                try:
+                    yield
+                finally:
+                    app.state.facade = None
+                    task.cancel()
+
+    app = FastAPI(
+        title="Convoy-protection ground station",
+        version=__version__,
+        summary="Operators' API: fleet, convoy, protection, threats, decisions, events.",
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.token = the_token
+    app.state.token_check = TokenCheck(the_token)
+    app.state.facade = None
+    app.state.source = "starting"
+    install_error_handlers(app)
+    for router in (fleet.router, convoy.router, threats.router, log.router, mission.router,
+                   stream_router, dashboard.router):
+        app.include_router(router)
+    from gcs.api.routes.dashboard import STATIC_DIR
+
+    app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
+    _add_security_headers(app, settings)
+    if settings.cors_origins:
+        app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins,
+                           allow_methods=["GET", "POST", "PUT", "DELETE"],
+                           allow_headers=["Authorization", "Content-Type", "Idempotency-Key"])
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    return app
+
+
+async def _supervise(app: FastAPI, runtime: StationRuntime) -> None:
+    """Run the station; if it ends by itself, say why and make every request a 503."""
+    try:
+        await runtime.run()
+        logger.warning("the station's run ended; the API now answers 503")
+        app.state.station_error = RuntimeError("the station stopped")
+    except Exception as exc:  # logged once, shown to operators as 503
+        logger.error("the station stopped: %s", exc, exc_info=exc)
+        app.state.station_error = exc
+
+
+def _add_security_headers(app: FastAPI, settings: Settings) -> None:
+    img_src = "'self' data:"
+    if settings.tile_url:
+        parts = urlsplit(settings.tile_url.replace("{", "").replace("}", ""))
+        if parts.scheme and parts.netloc:
+            img_src += f" {parts.scheme}://{parts.netloc}"
+    csp = (f"default-src 'self'; img-src {img_src}; connect-src 'self' ws: wss:; "
+           "frame-ancestors 'none'")
+
+    @app.middleware("http")
+    async def security_headers(request: Request, call_next: Callable[..., object]) -> Response:
+        response: Response = await call_next(request)  # type: ignore[misc]
+        response.headers["X-Content-Type-Options"] = "nosniff"
+        path = request.url.path
+        if path == "/" or path.startswith("/static/"):
+            response.headers["Content-Security-Policy"] = csp
+        return response

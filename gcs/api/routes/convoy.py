@@ -1,0 +1,54 @@
+"""``/api/convoy``: the convoy and its route; route edits (append, insert, replace, remove)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Path
+
+from gcs.api.deps import FacadeDep, ReadAuth, ViewDep, WriteAuth
+from gcs.api.schemas import ConvoyPublic, PositionCreate, RoutePublic, WaypointCreate
+from gcs.api.views import convoy_view, route_view
+
+router = APIRouter(prefix="/api/convoy", tags=["convoy"])
+Index = Annotated[int, Path(ge=0, le=10_000, description="0-based waypoint index")]
+
+
+@router.get("", response_model=ConvoyPublic, dependencies=[ReadAuth],
+            summary="The convoy: position, speed, route with progress")
+def get_convoy(facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
+    cv = facade.snapshot().convoy
+    cs = view.geo.coords([cv.position, *cv.route, *cv.original_route])
+    n = len(cv.route)
+    return convoy_view(cv, cs[0], cs[1:1 + n], cs[1 + n:])
+
+
+@router.get("/route", response_model=RoutePublic, dependencies=[ReadAuth],
+            summary="The route the convoy drives now (after any re-plan)")
+def get_route(facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
+    return route_view(view.geo, facade.snapshot().convoy.route)
+
+
+@router.post("/route/waypoints", response_model=RoutePublic, status_code=201,
+             dependencies=[WriteAuth], summary="Append a waypoint, or insert it before `index`")
+async def add_waypoint(body: WaypointCreate, facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
+    point = view.geo.to_enu(body.lat_deg, body.lon_deg)
+    if body.index is None:
+        route = await facade.append_waypoint(point)
+    else:
+        route = await facade.insert_waypoint(body.index, point)
+    return route_view(view.geo, route)
+
+
+@router.put("/route/waypoints/{index}", response_model=RoutePublic, dependencies=[WriteAuth],
+            summary="Move waypoint `index`")
+async def replace_waypoint(index: Index, body: PositionCreate, facade: FacadeDep,
+                           view: ViewDep) -> dict[str, Any]:
+    route = await facade.replace_waypoint(index, view.geo.to_enu(body.lat_deg, body.lon_deg))
+    return route_view(view.geo, route)
+
+
+@router.delete("/route/waypoints/{index}", response_model=RoutePublic,
+               dependencies=[WriteAuth], summary="Remove waypoint `index`")
+async def remove_waypoint(index: Index, facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
+    return route_view(view.geo, await facade.remove_waypoint(index))

@@ -1,0 +1,72 @@
+"""``/api/mission``, ``/api/snapshot``, ``/api/protection``, ``/api/health``: the mission as a
+whole, and mission commands (start the escort, hold / resume the convoy, return all UAVs)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter, Request
+
+from gcs.api.deps import FacadeDep, ReadAuth, SettingsDep, ViewDep, WriteAuth
+from gcs.api.schemas import (
+    CommandCreate,
+    HealthPublic,
+    MissionPublic,
+    ProtectionPublic,
+    SnapshotPublic,
+)
+from gcs.api.views import geofence_view, protection_view
+
+router = APIRouter(prefix="/api", tags=["mission"])
+
+
+@router.get("/mission", response_model=MissionPublic, dependencies=[ReadAuth],
+            summary="Mission phase, origin, geofence (GeoJSON) and the dashboard's settings")
+def get_mission(facade: FacadeDep, view: ViewDep, settings: SettingsDep,
+                request: Request) -> dict[str, Any]:
+    s = facade.snapshot()
+    o = facade.frame.origin
+    fence = facade.geofence
+    return {
+        "time_s": s.time_s, "phase": s.phase.value, "replans": s.replans,
+        "origin": {"lat_deg": o.lat_deg, "lon_deg": o.lon_deg, "alt_m": o.alt_m},
+        "geofence": geofence_view(view.geo, fence), "geofence_min_alt_m": fence.min_alt_m,
+        "geofence_max_alt_m": fence.max_alt_m, "tile_url": settings.tile_url,
+        "reads_need_token": settings.reads_require_token,
+        "station": request.app.state.source,
+    }
+
+
+@router.get("/snapshot", response_model=SnapshotPublic, dependencies=[ReadAuth],
+            summary="Everything at once: fleet, convoy, threats, protection, last decision "
+                    "(what the stream sends)")
+def get_snapshot(facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
+    return view.snapshot(facade.snapshot())
+
+
+@router.get("/protection", response_model=ProtectionPublic, dependencies=[ReadAuth],
+            summary="The protection plan: team needed and present, schedule, covered now")
+def get_protection(facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
+    p = facade.snapshot().protection
+    return protection_view(p, view.geo.coords([sl.reference for sl in p.slots]))
+
+
+@router.post("/mission/commands", response_model=SnapshotPublic, dependencies=[WriteAuth],
+             summary="start-escort, hold-convoy, resume-convoy or return-all")
+async def post_command(body: CommandCreate, facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
+    return view.snapshot(await facade.command(body.command))
+
+
+@router.get("/health", response_model=HealthPublic,
+            summary="Is the station running; its control loop's rate and jitter")
+def get_health(request: Request) -> dict[str, Any]:
+    state = request.app.state
+    facade = getattr(state, "facade", None)
+    stopped = facade is None or getattr(state, "station_error", None) is not None
+    monitor = getattr(state, "monitor", None)
+    return {
+        "status": "station-stopped" if stopped else "ok",
+        "source": getattr(state, "source", "none"),
+        "mission_time_s": 0.0 if facade is None else facade.snapshot().time_s,
+        "control_loop": monitor.stats() if monitor is not None else {},
+    }

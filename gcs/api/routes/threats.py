@@ -1,0 +1,82 @@
+"""``/api/threats``: report (idempotent), inspection results, withdrawals, reads by state."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Header, Path, Query, Response
+
+from gcs.api.deps import FacadeDep, ReadAuth, ViewDep, WriteAuth
+from gcs.api.errors import Conflict, NotFound
+from gcs.api.schemas import InspectionCreate, ThreatCreate, ThreatPublic
+from gcs.api.views import threat_view
+from gcs.errors import InputError
+from gcs.station.facade import MissionFacade
+from gcs.station.state import Threat, ThreatState
+
+router = APIRouter(prefix="/api/threats", tags=["threats"])
+ThreatId = Annotated[str, Path(min_length=1, max_length=100)]
+IdempotencyKey = Annotated[str | None, Header(
+    alias="Idempotency-Key", min_length=1, max_length=200,
+    description="a retried report with the same key returns the first report's threat")]
+POSITION_MATCH_M = 0.5
+
+
+def _known(facade: MissionFacade, threat_id: str) -> Threat:
+    try:
+        return facade.threat(threat_id)
+    except InputError:
+        raise NotFound(f"there is no threat {threat_id!r}; GET /api/threats lists them") from None
+
+
+def _one(t: Threat, view: ViewDep) -> dict[str, Any]:
+    return threat_view(t, view.geo.coords([t.position])[0])
+
+
+@router.get("", response_model=list[ThreatPublic], dependencies=[ReadAuth],
+            summary="Threats with their state (filter by state)")
+def list_threats(facade: FacadeDep, view: ViewDep,
+                 state: Annotated[ThreatState | None, Query()] = None) -> list[dict[str, Any]]:
+    threats = [t for t in facade.snapshot().threats if state is None or t.state == state]
+    coords = view.geo.coords([t.position for t in threats])
+    return [threat_view(t, c) for t, c in zip(threats, coords, strict=True)]
+
+
+@router.get("/{threat_id}", response_model=ThreatPublic, dependencies=[ReadAuth],
+            summary="One threat")
+def get_threat(threat_id: ThreatId, facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
+    return _one(_known(facade, threat_id), view)
+
+
+@router.post("", response_model=ThreatPublic, status_code=201, dependencies=[WriteAuth],
+             summary="Report a threat (persisted before the answer; idempotent with a key)")
+async def report_threat(body: ThreatCreate, facade: FacadeDep, view: ViewDep,
+                        response: Response, idempotency_key: IdempotencyKey = None
+                        ) -> dict[str, Any]:
+    point = view.geo.to_enu(body.lat_deg, body.lon_deg)
+    if idempotency_key is not None:
+        for t in facade.snapshot().threats:
+            if t.idempotency_key == idempotency_key and (
+                t.position.distance_xy_m(point) > POSITION_MATCH_M or t.note != body.note
+            ):
+                raise Conflict(f"Idempotency-Key {idempotency_key!r} was used for a different "
+                               f"report (threat {t.threat_id}); use a new key for a new report")
+    threat = await facade.report_threat(point, body.note, idempotency_key)
+    response.headers["Location"] = f"/api/threats/{threat.threat_id}"
+    return _one(threat, view)
+
+
+@router.post("/{threat_id}/inspection", response_model=ThreatPublic, dependencies=[WriteAuth],
+             summary="What the inspection found: cleared, or persistent (re-plan around it)")
+async def report_inspection(threat_id: ThreatId, body: InspectionCreate, facade: FacadeDep,
+                            view: ViewDep) -> dict[str, Any]:
+    _known(facade, threat_id)
+    return _one(await facade.report_inspection(threat_id, body.persistent), view)
+
+
+@router.delete("/{threat_id}", response_model=ThreatPublic, dependencies=[WriteAuth],
+               summary="Withdraw a report (a UAV flying to it returns to the convoy)")
+async def withdraw_threat(threat_id: ThreatId, facade: FacadeDep, view: ViewDep
+                          ) -> dict[str, Any]:
+    _known(facade, threat_id)
+    return _one(await facade.withdraw_threat(threat_id), view)

@@ -1,0 +1,186 @@
+"""The station behind ``gcs serve``: built from the settings, run inside the app's lifespan.
+
+:func:`open_station` is an async context manager yielding a :class:`StationRuntime`: the
+station (the :class:`~gcs.station.facade.MissionFacade` the routes call), how to run it, and
+the control loop's timing as measured from outside (:class:`TickMonitor`).  Two sources:
+
+* **built-in simulator** (no ``connect`` setting): the scenario's fleet as in-process simulated
+  vehicles (:mod:`gcs.vehicles.simulated`), stepped on a clock paced to the wall clock
+  times ``speedup`` (:class:`PacedSimulatedClock`);
+* **attached** (``connect`` addresses): vehicles that already run (ArduPilot SITL or hardware)
+  through MAVSDK, on the vehicles' clock; closing lands every command stream and MAVSDK.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import dataclasses
+import logging
+import statistics
+import time
+from collections import deque
+from collections.abc import AsyncIterator, Sequence
+from dataclasses import dataclass
+
+from gcs.errors import InputError
+from gcs.geo import EnuPoint
+from gcs.scenario import Scenario
+from gcs.settings import Settings
+from gcs.station.clock import MissionClock, SimulatedClock, VehicleClock
+from gcs.station.config import config_from_scenario
+from gcs.station.mission import Mission
+from gcs.station.scenario_run import ScenarioPlayer, start_escort, vehicle_homes
+from gcs.station.station import Station
+from gcs.station.store import MissionStore
+from gcs.vehicles.base import Telemetry, Vehicle, VehicleKind
+from gcs.vehicles.simulated import SimulatedVehicle, SimulatedWorld
+
+log = logging.getLogger(__name__)
+
+
+class PacedSimulatedClock(SimulatedClock):
+    """The fast path's clock, but paced: one tick per ``period_s / speedup`` of wall time."""
+
+    def __init__(self, world: SimulatedWorld, period_s: float = 0.1, speedup: float = 1.0):
+        super().__init__(world, period_s)
+        self.speedup = speedup
+        self._next_wall = time.monotonic()
+
+    async def next_tick(self) -> None:
+        self._next_wall += self.period_s / self.speedup
+        delay = self._next_wall - time.monotonic()
+        if delay < -1.0:  # far behind: do not catch up in a burst
+            self._next_wall = time.monotonic()
+            delay = 0.0
+        await asyncio.sleep(max(delay, 0.0))
+        await super().next_tick()
+
+
+class TickMonitor:
+    """A tick hook: the wall-clock spacing of the control loop's ticks (its jitter)."""
+
+    def __init__(self, expected_period_s: float, keep: int = 20_000) -> None:
+        self.expected_period_s = expected_period_s
+        self.intervals_s: deque[float] = deque(maxlen=keep)
+        self._last: float | None = None
+        self.ticks = 0
+
+    def __call__(self, mission: Mission, now_s: float) -> None:
+        wall = time.perf_counter()
+        if self._last is not None:
+            self.intervals_s.append(wall - self._last)
+        self._last = wall
+        self.ticks += 1
+
+    def reset(self) -> None:
+        self.intervals_s.clear()
+
+    def stats(self) -> dict[str, float | int]:
+        """Tick count, rate and jitter (|interval - period|, ms) over the kept intervals."""
+        xs = list(self.intervals_s)
+        if len(xs) < 2:
+            return {"ticks": self.ticks, "samples": len(xs)}
+        dev = sorted(abs(x - self.expected_period_s) * 1000.0 for x in xs)
+        return {
+            "ticks": self.ticks,
+            "samples": len(xs),
+            "rate_hz": 1.0 / statistics.fmean(xs),
+            "expected_rate_hz": 1.0 / self.expected_period_s,
+            "jitter_p50_ms": dev[len(dev) // 2],
+            "jitter_p99_ms": dev[min(len(dev) - 1, int(0.99 * len(dev)))],
+            "jitter_max_ms": dev[-1],
+        }
+
+
+@dataclass
+class StationRuntime:
+    station: Station
+    monitor: TickMonitor
+    source: str  # "built-in simulator" or "attached: N vehicles"
+    autostart: bool
+
+    async def run(self) -> None:
+        """The station's loops; starts the escort first when asked (and not resumed)."""
+        async with asyncio.TaskGroup() as tg:
+            tg.create_task(self.station.run(), name="station")
+            if self.autostart:
+                await asyncio.sleep(0)
+                await start_escort(self.station)
+
+
+class _Renamed:
+    """A vehicle under the mission's id (``uav-1``, ``rover-1``): attach by address order."""
+
+    def __init__(self, inner: Vehicle, vehicle_id: str) -> None:
+        self._inner = inner
+        self._id = vehicle_id
+
+    @property
+    def vehicle_id(self) -> str:
+        return self._id
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self._inner, name)
+
+    async def telemetry(self) -> AsyncIterator[Telemetry]:
+        async for tel in self._inner.telemetry():
+            yield dataclasses.replace(tel, vehicle_id=self._id)
+
+
+def _name_attached(vehicles: Sequence[Vehicle], scenario: Scenario) -> dict[str, Vehicle]:
+    uavs = [v for v in vehicles if v.kind != VehicleKind.ROVER]
+    rovers = [v for v in vehicles if v.kind == VehicleKind.ROVER]
+    want_u, want_r = scenario.uav_ids(), scenario.rover_ids()
+    if len(uavs) != len(want_u) or len(rovers) != len(want_r):
+        raise InputError(
+            f"the attached vehicles are {len(uavs)} UAVs and {len(rovers)} rovers, but the "
+            f"scenario asks for {len(want_u)} and {len(want_r)}: set GCS_FLEET or the scenario "
+            "to match"
+        )
+    named: dict[str, Vehicle] = {}
+    for vid, v in [*zip(want_u, uavs, strict=True), *zip(want_r, rovers, strict=True)]:
+        named[vid] = _Renamed(v, vid)  # type: ignore[assignment]
+    return named
+
+
+def _build(
+    scenario: Scenario, settings: Settings, vehicles: dict[str, Vehicle], clock: MissionClock
+) -> StationRuntime:
+    config = config_from_scenario(scenario)
+    player = ScenarioPlayer(scenario)
+    monitor = TickMonitor(clock.period_s / getattr(clock, "speedup", 1.0))
+    mission = Mission(config, oracle=player.oracle if scenario.threats else None)
+    store = MissionStore(settings.database)
+    station = Station(mission, vehicles, store, clock, scenario.frame(), hooks=[player, monitor])
+    source = "built-in simulator" if not settings.connect else (
+        f"attached: {len(vehicles)} vehicles")
+    return StationRuntime(station, monitor, source, settings.autostart)
+
+
+@contextlib.asynccontextmanager
+async def open_station(settings: Settings, scenario: Scenario) -> AsyncIterator[StationRuntime]:
+    """The station for ``settings`` (simulated or attached), vehicles closed on exit."""
+    if not settings.connect:
+        world = SimulatedWorld()
+        sim: dict[str, Vehicle] = {}
+        for vid, (kind, home) in vehicle_homes(scenario).items():
+            sim[vid] = SimulatedVehicle(world, vid, kind, EnuPoint(home.x_m, home.y_m))
+        clock = PacedSimulatedClock(world, 0.1, settings.speedup)
+        runtime = _build(scenario, settings, sim, clock)
+        try:
+            yield runtime
+        finally:
+            for v in sim.values():
+                await v.aclose()
+            runtime.station.store.close()
+        return
+    from gcs.vehicles.fleet import open_fleet  # MAVSDK only when attaching
+
+    async with open_fleet(settings.connect, scenario.frame()) as fleet:
+        named = _name_attached(list(fleet.vehicles), scenario)
+        runtime = _build(scenario, settings, named, VehicleClock(0.1, 1.0))
+        try:
+            yield runtime
+        finally:
+            runtime.station.store.close()

@@ -1,0 +1,207 @@
+"""The API's pydantic models: ``*Create`` for what operators send, ``*Public`` for answers.
+
+Positions are WGS84: inputs as ``lat_deg`` / ``lon_deg``; geometries in answers as GeoJSON
+(RFC 7946: ``[lon, lat, alt_m]``, altitude metres above mean sea level).  Headings are compass
+degrees (clockwise from north); times are seconds of the mission clock.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from gcs.station.state import (
+    CommandKind,
+    EventKind,
+    MissionPhase,
+    ProtectionMode,
+    ThreatState,
+    UavRole,
+)
+
+Latitude = Annotated[float, Field(ge=-90.0, le=90.0, allow_inf_nan=False,
+                                  description="WGS84 latitude, degrees")]
+Longitude = Annotated[float, Field(ge=-180.0, le=180.0, allow_inf_nan=False,
+                                   description="WGS84 longitude, degrees")]
+
+
+class _In(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class PositionCreate(_In):
+    lat_deg: Latitude
+    lon_deg: Longitude
+
+
+class ThreatCreate(PositionCreate):
+    note: str | None = Field(default=None, max_length=500)
+
+
+class WaypointCreate(PositionCreate):
+    index: int | None = Field(default=None, ge=0, le=10_000,
+                              description="insert before this waypoint; omit to append")
+
+
+class InspectionCreate(_In):
+    persistent: bool = Field(strict=True, description="true: the threat stays (re-plan around "
+                             "it); false: the inspection cleared it")
+
+
+class CommandCreate(_In):
+    command: CommandKind
+
+
+# ---- GeoJSON -----------------------------------------------------------------------------
+
+class PointGeometry(BaseModel):
+    type: Literal["Point"] = "Point"
+    coordinates: list[float]  # [lon, lat, alt_m]
+
+
+class LineStringGeometry(BaseModel):
+    type: Literal["LineString"] = "LineString"
+    coordinates: list[list[float]]
+
+
+class PolygonGeometry(BaseModel):
+    type: Literal["Polygon"] = "Polygon"
+    coordinates: list[list[list[float]]]
+
+
+class GeoPointPublic(BaseModel):
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+
+
+# ---- answers -----------------------------------------------------------------------------
+
+class UavPublic(BaseModel):
+    id: str
+    kind: str
+    role: UavRole
+    position: PointGeometry
+    altitude_m: float  # above the mission origin
+    heading_deg: float
+    speed_m_s: float
+    mode: str
+    link_ok: bool
+    in_air: bool
+    altitude_layer_m: float
+    fuel_used: float
+    fuel_left: float
+    fuel_capacity: float
+    energy_used_wh: float | None
+    battery_remaining_frac: float | None
+    assigned_threat_id: str | None
+
+
+class ConvoyPublic(BaseModel):
+    rover_ids: list[str]
+    position: PointGeometry
+    speed_m_s: float
+    heading_deg: float
+    cruise_speed_m_s: float
+    route: LineStringGeometry
+    original_route: LineStringGeometry
+    progress_m: float
+    route_length_m: float
+    holding: bool
+    arrived: bool
+
+
+class RoutePublic(BaseModel):
+    waypoints: list[GeoPointPublic]
+    geometry: LineStringGeometry
+
+
+class ThreatPublic(BaseModel):
+    id: str
+    position: PointGeometry
+    state: ThreatState
+    source: str
+    reported_at_s: float
+    updated_at_s: float
+    note: str | None
+    assigned_uav_id: str | None
+    persistent: bool | None
+    keep_out_radius_m: float
+
+
+class UavCostPublic(BaseModel):
+    uav_id: str
+    fuel_now: float
+    time_to_clear_s: float
+    time_to_rejoin_s: float
+    projected_fuel_if_chosen: float
+    projected_max_fuel_if_chosen: float
+    can_reach_in_time: bool
+
+
+class DecisionPublic(BaseModel):
+    id: str
+    time_s: float
+    threat_id: str
+    chosen_uav_id: str | None
+    policy: str
+    reason: str
+    costs: list[UavCostPublic]
+
+
+class EventPublic(BaseModel):
+    seq: int
+    time_s: float
+    kind: EventKind
+    message: str
+    data: dict[str, Any]
+
+
+class ProtectionSlotPublic(BaseModel):
+    uav_id: str
+    phase_s: float
+    reference: PointGeometry
+    in_convoy_circle: bool
+
+
+class ProtectionPublic(BaseModel):
+    mode: ProtectionMode
+    team_needed: int
+    team_present: int
+    covered_now: bool
+    period_s: float
+    camera_radius_m: float
+    turn_radius_m: float
+    slots: list[ProtectionSlotPublic]
+
+
+class SnapshotPublic(BaseModel):
+    time_s: float
+    phase: MissionPhase
+    replans: int
+    uavs: list[UavPublic]
+    convoy: ConvoyPublic
+    threats: list[ThreatPublic]
+    protection: ProtectionPublic
+    last_decision: DecisionPublic | None
+
+
+class MissionPublic(BaseModel):
+    time_s: float
+    phase: MissionPhase
+    replans: int
+    origin: GeoPointPublic
+    geofence: PolygonGeometry
+    geofence_min_alt_m: float
+    geofence_max_alt_m: float
+    tile_url: str | None
+    reads_need_token: bool
+    station: str
+
+
+class HealthPublic(BaseModel):
+    status: Literal["ok", "station-stopped"]
+    source: str
+    mission_time_s: float
+    control_loop: dict[str, float | int]

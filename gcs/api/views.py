@@ -1,0 +1,178 @@
+"""The station's plain data (local ENU) as the API's JSON (WGS84, GeoJSON): one conversion edge.
+
+Each function returns a plain dict shaped like the matching ``*Public`` model of
+:mod:`gcs.api.schemas` (plain dicts so the live stream can serialise a snapshot once for every
+subscriber).  :class:`GeoView` converts all points of a snapshot in one vectorised call.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import pymap3d
+
+from gcs.geo import EnuPoint, GeoPoint, LocalFrame, heading_rad_to_compass_deg
+from gcs.station.state import (
+    ConvoyState,
+    Decision,
+    Event,
+    Geofence,
+    MissionSnapshot,
+    ProtectionStatus,
+    Threat,
+    UavState,
+)
+
+Coords = list[float]
+
+
+class GeoView:
+    """ENU -> ``[lon, lat, alt_m]`` at the mission origin."""
+
+    def __init__(self, frame: LocalFrame) -> None:
+        self.frame = frame
+        o = frame.origin
+        self._origin = (o.lat_deg, o.lon_deg, o.alt_m)
+
+    def coords(self, points: Sequence[EnuPoint]) -> list[Coords]:
+        if not points:
+            return []
+        xyz = np.array([(p.x_m, p.y_m, p.z_m) for p in points], dtype=float)
+        lat, lon, alt = pymap3d.enu2geodetic(xyz[:, 0], xyz[:, 1], xyz[:, 2], *self._origin)
+        return [[round(float(a), 8), round(float(b), 8), round(float(c), 2)]
+                for a, b, c in zip(np.atleast_1d(lon), np.atleast_1d(lat), np.atleast_1d(alt),
+                                   strict=True)]
+
+    def to_enu(self, lat_deg: float, lon_deg: float) -> EnuPoint:
+        e = self.frame.to_enu(GeoPoint(lat_deg, lon_deg, self.frame.origin.alt_m))
+        return EnuPoint(e.x_m, e.y_m, 0.0)
+
+
+def _point(c: Coords) -> dict[str, Any]:
+    return {"type": "Point", "coordinates": c}
+
+
+def _line(cs: list[Coords]) -> dict[str, Any]:
+    return {"type": "LineString", "coordinates": cs}
+
+
+def _finite(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def uav_view(u: UavState, c: Coords) -> dict[str, Any]:
+    return {
+        "id": u.uav_id, "kind": str(u.kind.value), "role": u.role.value, "position": _point(c),
+        "altitude_m": round(u.position.z_m, 2),
+        "heading_deg": round(heading_rad_to_compass_deg(u.heading_rad), 2),
+        "speed_m_s": round(u.speed_m_s, 3), "mode": u.mode, "link_ok": u.link_ok,
+        "in_air": u.in_air, "altitude_layer_m": u.altitude_layer_m,
+        "fuel_used": u.fuel_used, "fuel_left": u.fuel_left, "fuel_capacity": u.fuel_capacity,
+        "energy_used_wh": _finite(u.energy_used_wh),
+        "battery_remaining_frac": _finite(u.battery_remaining_frac),
+        "assigned_threat_id": u.assigned_threat_id,
+    }
+
+
+def threat_view(t: Threat, c: Coords) -> dict[str, Any]:
+    return {
+        "id": t.threat_id, "position": _point(c), "state": t.state.value, "source": t.source,
+        "reported_at_s": t.reported_at_s, "updated_at_s": t.updated_at_s, "note": t.note,
+        "assigned_uav_id": t.assigned_uav_id, "persistent": t.persistent,
+        "keep_out_radius_m": t.keep_out_radius_m,
+    }
+
+
+def decision_view(d: Decision) -> dict[str, Any]:
+    return {
+        "id": d.decision_id, "time_s": d.time_s, "threat_id": d.threat_id,
+        "chosen_uav_id": d.chosen_uav_id, "policy": d.policy, "reason": d.reason,
+        "costs": [{
+            "uav_id": c.uav_id, "fuel_now": c.fuel_now,
+            "time_to_clear_s": _inf_to_big(c.time_to_clear_s),
+            "time_to_rejoin_s": _inf_to_big(c.time_to_rejoin_s),
+            "projected_fuel_if_chosen": _inf_to_big(c.projected_fuel_if_chosen),
+            "projected_max_fuel_if_chosen": _inf_to_big(c.projected_max_fuel_if_chosen),
+            "can_reach_in_time": c.can_reach_in_time,
+        } for c in d.costs],
+    }
+
+
+def _inf_to_big(x: float) -> float:
+    """JSON has no infinity: an unreachable cost is sent as 1e308."""
+    return x if math.isfinite(x) else 1e308
+
+
+def event_view(e: Event) -> dict[str, Any]:
+    return {"seq": e.seq, "time_s": e.time_s, "kind": e.kind.value, "message": e.message,
+            "data": e.data}
+
+
+class SnapshotView:
+    """A whole :class:`MissionSnapshot` in one conversion (the stream and ``GET /snapshot``)."""
+
+    def __init__(self, geo: GeoView) -> None:
+        self.geo = geo
+
+    def snapshot(self, s: MissionSnapshot) -> dict[str, Any]:
+        cv = s.convoy
+        pts: list[EnuPoint] = [u.position for u in s.uavs]
+        pts += [cv.position, *cv.route, *cv.original_route]
+        pts += [t.position for t in s.threats]
+        pts += [slot.reference for slot in s.protection.slots]
+        cs = self.geo.coords(pts)
+        n_u, n_r, n_o = len(s.uavs), len(cv.route), len(cv.original_route)
+        i = n_u
+        convoy_c, i = cs[i], i + 1
+        route_c, i = cs[i:i + n_r], i + n_r
+        orig_c, i = cs[i:i + n_o], i + n_o
+        threat_c, i = cs[i:i + len(s.threats)], i + len(s.threats)
+        slot_c = cs[i:]
+        return {
+            "time_s": s.time_s, "phase": s.phase.value, "replans": s.replans,
+            "uavs": [uav_view(u, c) for u, c in zip(s.uavs, cs[:n_u], strict=True)],
+            "convoy": convoy_view(cv, convoy_c, route_c, orig_c),
+            "threats": [threat_view(t, c) for t, c in zip(s.threats, threat_c, strict=True)],
+            "protection": protection_view(s.protection, slot_c),
+            "last_decision": decision_view(s.last_decision) if s.last_decision else None,
+        }
+
+
+def convoy_view(cv: ConvoyState, c: Coords, route: list[Coords], orig: list[Coords]
+                ) -> dict[str, Any]:
+    return {
+        "rover_ids": list(cv.rover_ids), "position": _point(c),
+        "speed_m_s": round(cv.speed_m_s, 3),
+        "heading_deg": round(heading_rad_to_compass_deg(cv.heading_rad), 2),
+        "cruise_speed_m_s": cv.cruise_speed_m_s, "route": _line(route),
+        "original_route": _line(orig), "progress_m": round(cv.progress_m, 2),
+        "route_length_m": round(cv.route_length_m, 2), "holding": cv.holding,
+        "arrived": cv.arrived,
+    }
+
+
+def protection_view(p: ProtectionStatus, slot_c: list[Coords]) -> dict[str, Any]:
+    return {
+        "mode": p.mode.value, "team_needed": p.team_needed, "team_present": p.team_present,
+        "covered_now": p.covered_now, "period_s": _finite(p.period_s) or 0.0,
+        "camera_radius_m": p.camera_radius_m, "turn_radius_m": p.turn_radius_m,
+        "slots": [{"uav_id": sl.uav_id, "phase_s": sl.phase_s, "reference": _point(c),
+                   "in_convoy_circle": sl.in_convoy_circle}
+                  for sl, c in zip(p.slots, slot_c, strict=True)],
+    }
+
+
+def route_view(geo: GeoView, route: Sequence[EnuPoint]) -> dict[str, Any]:
+    cs = geo.coords(list(route))
+    return {"waypoints": [{"lat_deg": c[1], "lon_deg": c[0], "alt_m": c[2]} for c in cs],
+            "geometry": _line(cs)}
+
+
+def geofence_view(geo: GeoView, fence: Geofence) -> dict[str, Any]:
+    ring = geo.coords(list(fence.vertices))
+    if ring:
+        ring.append(ring[0])  # GeoJSON rings are closed
+    return {"type": "Polygon", "coordinates": [ring]}

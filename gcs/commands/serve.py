@@ -1,0 +1,87 @@
+"""``gcs serve``: the station, the operators' API and the dashboard in one process.
+
+With no arguments: the built-in simulator with the default fleet (the chapter's minimum team
+plus one rover), the station, and the API and dashboard on http://127.0.0.1:8000.  Every
+option is also a setting (``GCS_*`` environment variables, or a TOML file given by
+``--config`` / ``GCS_CONFIG``); see :mod:`gcs.settings`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import errno
+import socket
+import sys
+from typing import Any
+
+from gcs.errors import InputError
+
+
+def register(subparsers: Any) -> None:
+    p: argparse.ArgumentParser = subparsers.add_parser(
+        "serve",
+        help="run the station with the operators' API and dashboard (the main job)",
+        description="Run the station (built-in simulator, or --connect to running vehicles) "
+                    "with the operators' REST API, WebSocket stream and web dashboard.",
+    )
+    p.add_argument("--config", metavar="FILE", help="settings TOML file (also GCS_CONFIG)")
+    p.add_argument("--host", help="bind address (default 127.0.0.1; GCS_HOST)")
+    p.add_argument("--port", type=int, help="port (default 8000; GCS_PORT)")
+    p.add_argument("--database", metavar="PATH", help="mission database (GCS_DATABASE)")
+    p.add_argument("--scenario", metavar="FILE", help="scenario TOML (GCS_SCENARIO)")
+    p.add_argument("--fleet", help="e.g. copter:4,rover:1 (GCS_FLEET)")
+    p.add_argument("--connect", metavar="ADDR", nargs="+",
+                   help="attach to running vehicles (e.g. tcpout://127.0.0.1:5760) instead of "
+                        "starting the simulator (GCS_CONNECT, comma-separated)")
+    p.add_argument("--speedup", type=float, help="built-in simulator speed-up (GCS_SPEEDUP)")
+    p.add_argument("--no-autostart", action="store_true",
+                   help="wait for the start-escort command instead of starting at once")
+    p.add_argument("--access-log", action="store_true", help="log every HTTP request")
+    p.set_defaults(handler=run_serve)
+
+
+def _check_port_free(host: str, port: int) -> None:
+    if port == 0:
+        return
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((host, port))
+        except OSError as exc:
+            if exc.errno == errno.EADDRINUSE:
+                raise InputError(f"port {port} on {host} is in use; stop the other server "
+                                 "or pick another port with --port (GCS_PORT)") from None
+            raise InputError(f"cannot listen on {host}:{port}: {exc.strerror}") from None
+
+
+def run_serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from gcs.api.app import create_app
+    from gcs.settings import load_settings
+
+    overrides: dict[str, Any] = {
+        "host": args.host, "port": args.port, "database": args.database,
+        "scenario": args.scenario, "fleet": args.fleet, "connect": args.connect,
+        "speedup": args.speedup,
+    }
+    if args.no_autostart:
+        overrides["autostart"] = False
+    settings = load_settings(args.config, **overrides)
+    _check_port_free(settings.host, settings.port)
+    app = create_app(settings)
+    host = f"[{settings.host}]" if ":" in settings.host else settings.host
+    print(f"gcs serve: dashboard at http://{host}:{settings.port}/ (API docs at /docs)")
+    if settings.api_token is None:
+        print(f"gcs serve: operator token (shown once): {app.state.token.get_secret_value()}")
+    else:
+        print("gcs serve: operator token: the one in GCS_API_TOKEN")
+    if not settings.on_loopback:
+        print("gcs serve: bound off loopback, so reads need the token too", file=sys.stderr)
+    sys.stdout.flush()
+    config = uvicorn.Config(app, host=settings.host, port=settings.port, lifespan="on",
+                            access_log=args.access_log, log_level="warning", ws="websockets-sansio",
+                            timeout_graceful_shutdown=3)
+    uvicorn.Server(config).run()
+    return 0
