@@ -1,0 +1,197 @@
+"""Sockets of one simulated vehicle: a TCP server and a UDP socket, with fault injection.
+
+The transport knows nothing about MAVLink: it hands every chunk of received bytes, tagged with
+the channel it came on (one per TCP client, one for the UDP socket), to a ``receive`` callback,
+and sends each outgoing packet to every connected TCP client and to the last UDP peer (the one
+that sent to the socket most recently, as ArduPilot's ``udpin`` serial ports do).
+
+:class:`LinkFaults` are the fault switches of the link (all mutable at any time):
+
+- ``link_up = False`` drops everything in both directions (the vehicle goes silent and deaf);
+- ``loss_in_pct`` / ``loss_out_pct`` drop that share of packets to / from the vehicle;
+- ``latency_s`` delays every packet in both directions by that many wall-clock seconds.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import random
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import cast
+
+log = logging.getLogger(__name__)
+
+Receive = Callable[[object, bytes], None]
+
+
+@dataclass
+class LinkFaults:
+    """Fault switches of one vehicle's link; change them at any time."""
+
+    link_up: bool = True
+    loss_in_pct: float = 0.0
+    loss_out_pct: float = 0.0
+    latency_s: float = 0.0
+    rng: random.Random = field(default_factory=random.Random, repr=False)
+    dropped_in: int = 0
+    dropped_out: int = 0
+
+    def set_loss(self, in_pct: float, out_pct: float) -> None:
+        for pct in (in_pct, out_pct):
+            if not 0.0 <= pct <= 100.0:
+                raise ValueError(f"packet loss {pct} % is not in [0, 100]")
+        self.loss_in_pct, self.loss_out_pct = in_pct, out_pct
+
+    def set_latency(self, latency_s: float) -> None:
+        if not 0.0 <= latency_s <= 60.0:
+            raise ValueError(f"latency {latency_s} s is not in [0, 60] seconds")
+        self.latency_s = latency_s
+
+    def passes_in(self) -> bool:
+        lost = self.loss_in_pct > 0 and self.rng.random() * 100 < self.loss_in_pct
+        if not self.link_up or lost:
+            self.dropped_in += 1
+            return False
+        return True
+
+    def passes_out(self) -> bool:
+        if not self.link_up:
+            return False
+        if self.loss_out_pct > 0 and self.rng.random() * 100 < self.loss_out_pct:
+            self.dropped_out += 1
+            return False
+        return True
+
+
+class _TcpClient(asyncio.Protocol):
+    def __init__(self, owner: VehicleTransport) -> None:
+        self._owner = owner
+        self.transport: asyncio.Transport | None = None
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = cast(asyncio.Transport, transport)
+        self._owner.tcp_clients.append(self)
+        log.debug("tcp client connected to port %d", self._owner.tcp_port)
+        self._owner.on_connect()
+
+    def data_received(self, data: bytes) -> None:
+        self._owner.deliver(self, data)
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        if self in self._owner.tcp_clients:
+            self._owner.tcp_clients.remove(self)
+        self._owner.channel_closed(self)
+
+    def write(self, data: bytes) -> None:
+        t = self.transport
+        # A client that does not read must not make us buffer without bound.
+        if t is not None and not t.is_closing() and t.get_write_buffer_size() < 1_000_000:
+            t.write(data)
+
+
+class _UdpSocket(asyncio.DatagramProtocol):
+    def __init__(self, owner: VehicleTransport) -> None:
+        self._owner = owner
+        self.transport: asyncio.DatagramTransport | None = None
+        self.peer: tuple[str, int] | None = None
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = cast(asyncio.DatagramTransport, transport)
+
+    def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
+        if not self._owner.faults.link_up:
+            return
+        self.peer = addr
+        self._owner.on_connect(udp=True)
+        self._owner.deliver(self, data)
+
+    def error_received(self, exc: Exception) -> None:
+        log.debug("udp port %d: %s", self._owner.udp_port, exc)
+
+    def write(self, data: bytes) -> None:
+        if self.transport is not None and self.peer is not None:
+            self.transport.sendto(data, self.peer)
+
+
+class VehicleTransport:
+    """One vehicle's TCP server and UDP socket; call :meth:`start` then :meth:`aclose`."""
+
+    def __init__(
+        self,
+        host: str,
+        tcp_port: int,
+        udp_port: int | None,
+        receive: Receive,
+        faults: LinkFaults,
+        on_first_client: Callable[[], None],
+        channel_closed: Callable[[object], None] = lambda channel: None,
+        start_on_udp: bool = True,
+    ) -> None:
+        self.host, self.tcp_port, self.udp_port = host, tcp_port, udp_port
+        self.faults = faults
+        self.tcp_clients: list[_TcpClient] = []
+        self._receive = receive
+        self._on_first_client = on_first_client
+        self._closed_cb = channel_closed
+        self._start_on_udp = start_on_udp
+        self._server: asyncio.Server | None = None
+        self._udp: _UdpSocket | None = None
+        self._connected = False
+        self._loop: asyncio.AbstractEventLoop | None = None
+
+    async def start(self) -> None:
+        self._loop = asyncio.get_running_loop()
+        self._server = await self._loop.create_server(
+            lambda: _TcpClient(self), self.host, self.tcp_port, reuse_address=True
+        )
+        if self.udp_port is not None:
+            _, proto = await self._loop.create_datagram_endpoint(
+                lambda: _UdpSocket(self), local_addr=(self.host, self.udp_port)
+            )
+            self._udp = proto
+
+    async def aclose(self) -> None:
+        if self._udp is not None and self._udp.transport is not None:
+            self._udp.transport.close()
+        for client in list(self.tcp_clients):
+            if client.transport is not None:
+                client.transport.abort()
+        if self._server is not None:
+            self._server.close()
+            await self._server.wait_closed()
+
+    def on_connect(self, udp: bool = False) -> None:
+        if not self._connected and (not udp or self._start_on_udp):
+            self._connected = True
+            self._on_first_client()
+
+    def channel_closed(self, channel: object) -> None:
+        self._closed_cb(channel)
+
+    def deliver(self, channel: object, data: bytes) -> None:
+        if not self.faults.passes_in():
+            return
+        if self.faults.latency_s > 0 and self._loop is not None:
+            self._loop.call_later(self.faults.latency_s, self._receive, channel, data)
+        else:
+            self._receive(channel, data)
+
+    @property
+    def has_peer(self) -> bool:
+        return bool(self.tcp_clients) or (self._udp is not None and self._udp.peer is not None)
+
+    def send(self, data: bytes) -> None:
+        if not self.faults.passes_out():
+            return
+        if self.faults.latency_s > 0 and self._loop is not None:
+            self._loop.call_later(self.faults.latency_s, self._send_now, data)
+        else:
+            self._send_now(data)
+
+    def _send_now(self, data: bytes) -> None:
+        for client in self.tcp_clients:
+            client.write(data)
+        if self._udp is not None:
+            self._udp.write(data)
