@@ -6,8 +6,10 @@ after may be left.  Overlapping windows merge.  Inside each window, the shortest
 window's first road point to its last is found on a visibility graph (Dijkstra, scipy) whose
 nodes are road points of the window (its ends, the route's waypoints and samples every
 ``sample_spacing_m``) and the vertices of a regular polygon *circumscribed* about every keep-out
-circle (so the polygon's edges stay outside the circle); an edge is kept when the straight
-segment stays out of every circle and, when it leaves the road, inside the operating area.
+circle near the window (so the polygon's edges stay outside the circle).  Edges follow the road
+between neighbouring road points, or leave it to or from a polygon vertex (the detour does not
+cut the road's corners); an edge is kept when the straight segment stays out of every circle
+and, when it leaves the road, inside the operating area.
 For one circle on a straight road the result approaches the closed form (two tangent segments
 and an arc) from above as ``polygon_sides`` grows.
 
@@ -161,6 +163,7 @@ def _window_path(
     area: OperatingArea,
     polygon_sides: int,
     sample_spacing_m: float,
+    off_road_weight: float,
 ) -> tuple[FloatArray, float, float]:
     """Shortest path inside one window: points, leave arc and rejoin arc."""
     lo, hi = window
@@ -173,21 +176,34 @@ def _window_path(
     gap = road_pts[:, None, :] - centres[None, :, :]
     outside = np.all(np.hypot(gap[..., 0], gap[..., 1]) >= radii[None, :], axis=1)
     road_arc, road_pts = road_arc[outside], road_pts[outside]
+    # Circles to walk around: those within one window length of the window's road.
+    gap = road_pts[:, None, :] - centres[None, :, :]
+    reach = np.min(np.hypot(gap[..., 0], gap[..., 1]), axis=0) - radii
+    near = reach <= hi - lo
     angles = 2.0 * np.pi * np.arange(polygon_sides) / polygon_sides
     ring = np.stack((np.cos(angles), np.sin(angles)), axis=1)
-    scale = (radii / math.cos(math.pi / polygon_sides)) * (1.0 + 1e-7)
-    poly = (centres[:, None, :] + scale[:, None, None] * ring[None, :, :]).reshape(-1, 2)
+    scale = (radii[near] / math.cos(math.pi / polygon_sides)) * (1.0 + 1e-7)
+    poly = (centres[near, None, :] + scale[:, None, None] * ring[None, :, :]).reshape(-1, 2)
     gap = poly[:, None, :] - centres[None, :, :]
     poly = poly[np.all(np.hypot(gap[..., 0], gap[..., 1]) >= radii[None, :], axis=1)]
     poly = poly[area.contains(poly)]
     nodes = np.vstack((road_pts, poly))
     n_road = road_pts.shape[0]
+    # Obstacles an edge could touch: circles overlapping the nodes' bounding box.
+    lo_xy, hi_xy = nodes.min(axis=0), nodes.max(axis=0)
+    touch = np.all((centres + radii[:, None] >= lo_xy) & (centres - radii[:, None] <= hi_xy), 1)
     i, j = np.triu_indices(nodes.shape[0], k=1)
-    clear = _segment_clear(nodes[i], nodes[j], centres, radii)
+    clear = _segment_clear(nodes[i], nodes[j], centres[touch], radii[touch])
     along_road = (j == i + 1) & (j < n_road)
-    keep = clear & (along_road | area.contains_segments(nodes[i], nodes[j]))
+    # Off-road legs go to or from a keep-out polygon vertex: no cutting corners of the road.
+    off_road = j >= n_road
+    keep = clear & along_road
+    keep[off_road] = clear[off_road] & area.contains_segments(
+        nodes[i[off_road]], nodes[j[off_road]]
+    )
     i, j = i[keep], j[keep]
     weight = np.maximum(np.hypot(*(nodes[j] - nodes[i]).T), 1e-12)
+    weight[off_road[keep]] *= off_road_weight
     graph = csr_matrix(
         (np.concatenate((weight, weight)), (np.concatenate((i, j)), np.concatenate((j, i)))),
         shape=(nodes.shape[0], nodes.shape[0]),
@@ -218,12 +234,16 @@ def plan_detour(
     window_m: float | None = None,
     polygon_sides: int = 64,
     sample_spacing_m: float | None = None,
+    off_road_weight: float = 1.0,
 ) -> Detour:
     """A route that keeps out of every keep-out circle and rejoins the original beyond them.
 
     ``keep_out_radius_m`` is one radius or one per centre.  ``window_m`` (default three times the
     largest radius) is how much road before and after a blocked stretch may be left;
     ``sample_spacing_m`` (default half the smallest radius) spaces the road points of a window.
+    ``off_road_weight`` (>= 1) multiplies the cost of off-road legs: 1 gives the geometrically
+    shortest path, which may cut a corner of the road near a threat (``added_length_m`` can then
+    be negative); larger values keep the convoy on the road where that costs little.
     The route's first point (the convoy) and last point must be outside every circle.
     """
     centres = np.asarray(keep_out_centres_m, dtype=np.float64).reshape(-1, 2)
@@ -232,6 +252,8 @@ def plan_detour(
     ).copy()
     if not (np.all(np.isfinite(centres)) and np.all(np.isfinite(radii)) and np.all(radii > 0)):
         raise ValueError("Keep-out centres must be finite and radii finite and positive.")
+    if not (math.isfinite(off_road_weight) and off_road_weight >= 1.0):
+        raise ValueError("off_road_weight must be a finite number of at least 1.")
     if polygon_sides < 8:
         raise ValueError("polygon_sides must be at least 8.")
     if centres.shape[0] == 0:
@@ -257,7 +279,9 @@ def plan_detour(
     for win in windows:
         if win[0] - previous > 1e-6:
             pieces.append(route.sub_route(previous, win[0]).waypoints_m)
-        path, leave, rejoin = _window_path(route, win, centres, radii, area, polygon_sides, spacing)
+        path, leave, rejoin = _window_path(
+            route, win, centres, radii, area, polygon_sides, spacing, off_road_weight
+        )
         pieces.append(path)
         leaves.append(leave)
         rejoins.append(rejoin)

@@ -150,3 +150,20 @@ def test_operating_area_rejects_degenerate_bounds() -> None:
         OperatingArea.rectangle(0, 0, 0, 10)
     with pytest.raises(ValueError):
         OperatingArea.polygon([[0, 0], [1, 1]])
+
+
+def test_off_road_weight_trades_corner_cutting_for_road() -> None:
+    route = Route.from_waypoints([[0, 0], [1000, 0], [1000, 1000]])
+    centre, radius = np.array([[960.0, 40.0]]), np.array([50.0])
+    shortest = plan_detour(route, centre, radius, WIDE)
+    roadish = plan_detour(route, centre, radius, WIDE, off_road_weight=3.0)
+    for d in (shortest, roadish):
+        _assert_keeps_out(d.route, centre, radius)
+        np.testing.assert_allclose(d.route.waypoints_m[-1], [1000.0, 1000.0])
+    assert shortest.added_length_m < 0.0  # the geometric shortest path cuts the corner
+    assert shortest.route.length_m <= roadish.route.length_m
+    off_shortest = shortest.rejoin_arc_m[0] - shortest.leave_arc_m[0]
+    off_roadish = roadish.rejoin_arc_m[0] - roadish.leave_arc_m[0]
+    assert off_roadish < off_shortest
+    with pytest.raises(ValueError, match="off_road_weight"):
+        plan_detour(route, centre, radius, WIDE, off_road_weight=0.5)
