@@ -115,14 +115,18 @@ def _segment_clear(
     starts: FloatArray, ends: FloatArray, centres: FloatArray, radii: FloatArray
 ) -> BoolArray:
     """Segments whose distance to every centre is at least its radius (minus a tolerance)."""
-    d = ends - starts
-    seg_sq = np.maximum(np.einsum("nj,nj->n", d, d), 1e-300)
-    rel = centres[None, :, :] - starts[:, None, :]
-    t = np.clip(np.einsum("ncj,nj->nc", rel, d) / seg_sq[:, None], 0.0, 1.0)
-    gap = rel - t[..., None] * d[:, None, :]
-    dist = np.hypot(gap[..., 0], gap[..., 1])
-    out: BoolArray = np.all(dist >= radii[None, :] * (1.0 - _CLEARANCE_TOLERANCE), axis=1)
-    return out
+    ax, ay = starts[:, 0], starts[:, 1]
+    dx, dy = ends[:, 0] - ax, ends[:, 1] - ay
+    seg_sq = np.maximum(dx * dx + dy * dy, 1e-300)
+    clear = np.ones(starts.shape[0], dtype=bool)
+    for (cx, cy), radius in zip(centres.tolist(), radii.tolist(), strict=True):
+        idx = np.flatnonzero(clear)
+        rx, ry = cx - ax[idx], cy - ay[idx]
+        t = np.clip((rx * dx[idx] + ry * dy[idx]) / seg_sq[idx], 0.0, 1.0)
+        gx, gy = rx - t * dx[idx], ry - t * dy[idx]
+        limit = (radius * (1.0 - _CLEARANCE_TOLERANCE)) ** 2
+        clear[idx[gx * gx + gy * gy < limit]] = False
+    return clear
 
 
 def _blocked_intervals(

@@ -167,3 +167,18 @@ def test_off_road_weight_trades_corner_cutting_for_road() -> None:
     assert off_roadish < off_shortest
     with pytest.raises(ValueError, match="off_road_weight"):
         plan_detour(route, centre, radius, WIDE, off_road_weight=0.5)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_random_threat_fields_are_avoided(seed: int) -> None:
+    route = Route.from_waypoints([[0, 0], [1500, 0], [1500, 1200], [3000, 1200], [3000, 3000]])
+    rng = np.random.default_rng(seed)
+    centres = route.point_at(rng.uniform(200, route.length_m - 200, 12))
+    centres = centres + rng.normal(0, 30, (12, 2))
+    radii = rng.uniform(20, 60, 12)
+    d = plan_detour(route, centres, radii, OperatingArea.rectangle(-1000, -1000, 4000, 4000))
+    _assert_keeps_out(d.route, centres, radii)
+    np.testing.assert_allclose(d.route.waypoints_m[[0, -1]], [[0, 0], [3000, 3000]])
+    assert len(d.leave_arc_m) == len(d.rejoin_arc_m) >= 1
+    assert all(a < b for a, b in zip(d.leave_arc_m, d.rejoin_arc_m, strict=True))
+    assert all(b < a for a, b in zip(d.leave_arc_m[1:], d.rejoin_arc_m[:-1], strict=True))
