@@ -42,6 +42,10 @@ class ConvoyTracker:
         return self.started and not self.holding and not self.arrived
 
     @property
+    def has_telemetry(self) -> bool:
+        return bool(self._tels)
+
+    @property
     def planner(self) -> Route | None:
         return self._route
 

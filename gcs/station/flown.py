@@ -1,0 +1,221 @@
+"""Flown runs: the scenario's fleet in a simulator, flown by the station through MAVSDK.
+
+:func:`run_flown` starts the simulator as a child process (``python -m sitl``, the built-in one
+or ``--backend ardupilot``) on free local ports, connects one MAVSDK vehicle per simulated
+vehicle (copters ``uav-1..n`` are system ids ``1..n``, rovers follow), and runs the same
+:class:`~gcs.station.station.Station` as the fast path on a :class:`~gcs.station.clock.
+VehicleClock` (mission time = the vehicles' clock, so ``--speedup`` means the same as real
+time).  Scenario faults are typed into the simulator's console (``drop:SYSID`` /
+``restore:SYSID``).  Everything started here is stopped in ``finally``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import random
+import socket
+import sys
+import time
+from collections.abc import AsyncIterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from gcs.errors import ConnectionFailed, SimulatorError
+from gcs.scenario import FaultKind, Scenario
+from gcs.station.clock import VehicleClock
+from gcs.station.config import config_from_scenario
+from gcs.station.mission import Mission
+from gcs.station.scenario_run import Recorder, ScenarioPlayer, start_escort, stop_condition
+from gcs.station.station import Station, TickHook
+from gcs.station.store import MissionStore
+from gcs.vehicles.base import Vehicle, VehicleKind
+
+log = logging.getLogger(__name__)
+
+SIM_START_TIMEOUT_S = 30.0
+CONNECT_TIMEOUT_S = 60.0
+
+
+def free_port_base(count: int, stride: int = 10) -> int:
+    """A base port with ``count`` free TCP ports ``base + stride * i`` on 127.0.0.1."""
+    rng = random.Random()
+    for _ in range(50):
+        base = rng.randrange(40000, 60000 - stride * count, stride)
+        try:
+            for i in range(count):
+                with socket.socket() as s:
+                    s.bind(("127.0.0.1", base + stride * i))
+        except OSError:
+            continue
+        return base
+    raise SimulatorError("no free local ports for the simulator; close other simulators")
+
+
+@dataclass
+class Simulator:
+    process: asyncio.subprocess.Process
+    tcp_ports: list[int]
+
+    async def fault(self, line: str) -> None:
+        assert self.process.stdin is not None
+        self.process.stdin.write((line + "\n").encode())
+        await self.process.stdin.drain()
+
+
+@contextlib.asynccontextmanager
+async def simulator(scenario: Scenario, backend: str, speedup: float) -> AsyncIterator[Simulator]:
+    n = scenario.fleet.uav_count + scenario.convoy.rover_count
+    kinds = (f"{scenario.fleet.uav_kind}:{scenario.fleet.uav_count},"
+             f"rover:{scenario.convoy.rover_count}")
+    base = free_port_base(n)
+    h = scenario.home
+    args = [sys.executable, "-m", "sitl", "--vehicles", kinds,
+            f"--home={h.lat_deg},{h.lon_deg},{h.alt_m},{h.heading_deg}",
+            "--speedup", f"{speedup:g}", "--tcp-base-port", str(base),
+            "--udp-base-port", str(base + 5), "--backend", backend]
+    if backend == "builtin":
+        args += ["--position-delay", "1"]
+    try:
+        proc = await asyncio.create_subprocess_exec(
+            *args, stdin=asyncio.subprocess.PIPE, stdout=asyncio.subprocess.PIPE,
+            stderr=asyncio.subprocess.DEVNULL)
+    except OSError as exc:
+        raise SimulatorError(f"cannot start the simulator: {exc}") from exc
+    try:
+        ports: list[int] = []
+        assert proc.stdout is not None
+        async with asyncio.timeout(SIM_START_TIMEOUT_S):
+            while len(ports) < n:
+                line = (await proc.stdout.readline()).decode()
+                if not line:
+                    raise SimulatorError("the simulator stopped before it printed its addresses")
+                for word in line.split():
+                    if word.startswith("tcp://"):
+                        ports.append(int(word.rsplit(":", 1)[1]))
+        yield Simulator(proc, ports)
+    except TimeoutError as exc:
+        raise SimulatorError(
+            f"the simulator did not print its {n} addresses within {SIM_START_TIMEOUT_S:g} s"
+        ) from exc
+    finally:
+        if proc.returncode is None:
+            proc.terminate()
+            try:
+                async with asyncio.timeout(10.0):
+                    await proc.wait()
+            except TimeoutError:
+                proc.kill()
+                await proc.wait()
+
+
+async def connect_vehicles(hub: Any, scenario: Scenario, ports: list[int]) -> dict[str, Vehicle]:
+    from gcs.vehicles.mavsdk_driver import MavsdkVehicle
+
+    frame = scenario.frame()
+    ids = [(uid, VehicleKind(scenario.fleet.uav_kind)) for uid in scenario.uav_ids()]
+    ids += [(rid, VehicleKind.ROVER) for rid in scenario.rover_ids()]
+    vehicles: dict[str, Any] = {}
+    for sysid, ((vid, kind), port) in enumerate(zip(ids, ports, strict=True), start=1):
+        await hub.add_connection(f"tcpout://127.0.0.1:{port}")
+        vehicles[vid] = MavsdkVehicle(hub, sysid, frame, vehicle_id=vid, kind=kind)
+    try:
+        async with asyncio.TaskGroup() as tg:
+            for v in vehicles.values():
+                tg.create_task(v.connect(CONNECT_TIMEOUT_S))
+    except BaseExceptionGroup as eg:
+        for v in vehicles.values():
+            await v.aclose()
+        first = eg.exceptions[0]
+        raise ConnectionFailed(f"{len(eg.exceptions)} vehicles failed to connect; the first: "
+                               f"{first}") from eg
+    return vehicles
+
+
+async def run_flown(
+    scenario: Scenario, out: Path, db: Path, mode: str, progress: TickHook | None = None,
+    *, backend: str = "builtin", speedup: float = 10.0,
+    extra_hooks: tuple[TickHook, ...] = (),
+) -> dict[str, Any]:
+    from gcs.commands.run import all_events
+    from gcs.report import RunResult, write_report
+    from gcs.vehicles.mavsdk_hub import MavsdkHub
+
+    async with simulator(scenario, backend, speedup) as sim:
+        n = scenario.fleet.uav_count + scenario.convoy.rover_count
+        async with MavsdkHub(max_workers=max(16, 8 + 4 * n)) as hub:
+            vehicles = await connect_vehicles(hub, scenario, sim.tcp_ports)
+            try:
+                station, recorder, clock = _flown_station(scenario, vehicles, db, sim, speedup)
+                station.hooks += [h for h in (progress, *extra_hooks) if h is not None]
+                wall0 = time.monotonic()
+                await _wait_for_fleet(station)
+                sim0 = clock.now_s()
+                await start_escort(station)
+                await station.run()
+                result = RunResult(
+                    snapshot=station.snapshot(), recorder=recorder, events=all_events(station),
+                    sim_duration_s=clock.now_s() - sim0,
+                    wall_duration_s=time.monotonic() - wall0, mission_mode=mode,
+                    backend=backend,
+                )
+                station.store.close()
+            finally:
+                for v in vehicles.values():
+                    with contextlib.suppress(Exception):
+                        await v.aclose()
+    return write_report(result, out)
+
+
+def _flown_station(scenario: Scenario, vehicles: dict[str, Vehicle], db: Path, sim: Simulator,
+                   speedup: float) -> tuple[Station, Recorder, VehicleClock]:
+    sysid = {vid: i for i, vid in enumerate([*scenario.uav_ids(), *scenario.rover_ids()], 1)}
+    pending: list[str] = []
+
+    def set_fault(vid: str, kind: FaultKind, on: bool) -> None:
+        if kind != FaultKind.LINK_LOSS:
+            log.warning("fault %s is only simulated on the fast path", kind.value)
+            return
+        pending.append(f"{'drop' if on else 'restore'}:{sysid[vid]}")
+
+    player = ScenarioPlayer(scenario, set_fault)
+    recorder = Recorder()
+    clock = VehicleClock(0.1, speedup)
+    mission = Mission(config_from_scenario(scenario), oracle=player.oracle)
+    station = Station(mission, vehicles, MissionStore(db), clock, scenario.frame(),
+                      hooks=[player, recorder], stop_when=stop_condition(scenario, player))
+    station.hooks.append(_FaultWriter(sim, pending))
+    return station, recorder, clock
+
+
+class _FaultWriter:
+    """Hands fault lines to the simulator's console from the control loop (bounded, no tasks)."""
+
+    def __init__(self, sim: Simulator, pending: list[str]) -> None:
+        self.sim, self.pending = sim, pending
+
+    def __call__(self, m: Mission, now_s: float) -> None:
+        stdin = self.sim.process.stdin
+        while self.pending and stdin is not None:
+            stdin.write((self.pending.pop(0) + "\n").encode())
+
+
+async def _wait_for_fleet(station: Station, timeout_s: float = 30.0) -> None:
+    """Let the telemetry readers see every vehicle once before the mission starts."""
+    m = station.mission
+    await _run_until(station, lambda: all(u.tel is not None for u in m.uavs.values())
+                     and m.convoy.has_telemetry, timeout_s)
+
+
+async def _run_until(station: Station, done: Any, timeout_s: float) -> None:
+    old = station.stop_when
+    station.stop_when = lambda _m: bool(done())
+    try:
+        async with asyncio.timeout(timeout_s):
+            await station.run()
+    except TimeoutError as exc:
+        raise ConnectionFailed(f"not every vehicle sent telemetry within {timeout_s:g} s") from exc
+    finally:
+        station.stop_when = old
