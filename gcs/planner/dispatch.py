@@ -43,7 +43,6 @@ from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
-from scipy.spatial import cKDTree
 
 from gcs.planner.fuel import FuelModel
 from gcs.planner.route import (
@@ -209,6 +208,35 @@ def p_is_certified(
     return bool(round_trip_s[chosen_by_p] <= fastest * (1.0 + 1e-12))
 
 
+def _screen_threats(
+    pos: FloatArray, txy: FloatArray, deadline_s: FloatArray, va: float, inspection_s: float
+) -> tuple[BoolArray, FloatArray]:
+    """A3 for every threat: ``late`` (no UAV finishes inspecting by its deadline) and the
+    earliest finish (exact wherever the threat is not certainly in time, else ``NaN``).
+
+    A threat that the UAV nearest the team's centroid can make in time is certainly fine; only
+    the others need the exact nearest UAV, computed by brute force over the team.
+    """
+    m = txy.shape[0]
+    late = np.ones(m, dtype=bool)
+    earliest = np.full(m, np.inf)
+    if pos.shape[0] == 0:
+        return late, earliest
+    centre = pos.mean(axis=0)
+    p0 = pos[int(np.argmin(np.hypot(pos[:, 0] - centre[0], pos[:, 1] - centre[1])))]
+    certain = np.hypot(txy[:, 0] - p0[0], txy[:, 1] - p0[1]) / va + inspection_s <= deadline_s
+    late[certain] = False
+    earliest[certain] = np.nan
+    check = np.flatnonzero(~certain)
+    if check.size:
+        dist = np.hypot(
+            pos[None, :, 0] - txy[check, 0, None], pos[None, :, 1] - txy[check, 1, None]
+        )
+        earliest[check] = np.min(dist, axis=1) / va + inspection_s
+        late[check] = earliest[check] > deadline_s[check]
+    return late, earliest
+
+
 @dataclass(frozen=True)
 class UninspectableThreat:
     """A3: no free UAV finishes inspecting before ``convoy_arrival_s - safety_margin_s``."""
@@ -287,22 +315,18 @@ def decide_dispatch(
     target: ThreatAhead | None = None
     in_time = np.zeros(free_idx.shape[0], dtype=bool)
     if len(considered):
-        # Earliest finish of an inspection per threat: nearest free UAV (k-d tree, exact).
         txy = considered.positions_m
-        if free_idx.size:
-            nearest_m, _ = cKDTree(pos).query(txy)
-            earliest = np.asarray(nearest_m) / dispatch_speed_m_s + inspection_time_s
-        else:
-            earliest = np.full(len(considered), math.inf)
         arrival = considered.ahead_m / convoy_speed_m_s
-        late = earliest > arrival - safety_margin_s
+        deadline = arrival - safety_margin_s
+        late, earliest = _screen_threats(pos, txy, deadline, dispatch_speed_m_s, inspection_time_s)
         for k in np.flatnonzero(~late).tolist():
             dist = np.hypot(pos[:, 0] - txy[k, 0], pos[:, 1] - txy[k, 1])
-            ok = dist / dispatch_speed_m_s + inspection_time_s <= arrival[k] - safety_margin_s
+            ok = dist / dispatch_speed_m_s + inspection_time_s <= deadline[k]
             if np.any(ok):
                 target, in_time = considered.threat(k), ok
                 break
-            late[k] = True  # a last-bit rounding difference between the tree and hypot
+            late[k] = True  # not reached: the screen uses the same arithmetic
+            earliest[k] = float(np.min(dist)) / dispatch_speed_m_s + inspection_time_s
         uninspectable = [
             UninspectableThreat(considered.threat(k), float(arrival[k]), float(earliest[k]))
             for k in np.flatnonzero(late).tolist()

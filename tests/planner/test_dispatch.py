@@ -151,9 +151,11 @@ def _team(n: int, rng: np.random.Generator, convoy_xy: tuple[float, float]) -> T
 def test_decision_agrees_with_brute_force_on_random_situations() -> None:
     rng = np.random.default_rng(9)
     model = DragPolarFuelModel()
-    for _ in range(60):
+    seen_late = seen_target = 0
+    for _ in range(150):
         n = int(rng.integers(1, 10))
         arc = float(rng.uniform(0, 1000))
+        margin = float(rng.choice([0.0, 15.0]))
         team = _team(n, rng, tuple(BENT.point_at(arc)))
         threats = BENT.point_at(rng.uniform(0, 3000, 6)) + rng.normal(0, 30, (6, 2))
         d = decide_dispatch(
@@ -169,8 +171,24 @@ def test_decision_agrees_with_brute_force_on_random_situations() -> None:
             detection_range_m=2500.0,
             max_threats=4,
             inspection_time_s=20.0,
+            safety_margin_s=margin,
         )
         free = [i for i in range(n) if team.roles[i] <= UavRole.RETURNING]
+        # A3 by loops: late iff no free UAV finishes inspecting by arrival - margin.
+        expected_late = []
+        for k, idx in enumerate(d.threats_considered.indices.tolist()):
+            finish = [math.dist(team.positions_m[i], threats[idx]) / VA + 20.0 for i in free]
+            deadline = d.threats_considered.ahead_m[k] / VG - margin
+            if not finish or min(finish) > deadline:
+                expected_late.append((idx, min(finish, default=math.inf)))
+        assert [u.threat.index for u in d.uninspectable] == [i for i, _ in expected_late]
+        for u, (_, earliest) in zip(d.uninspectable, expected_late, strict=True):
+            assert u.earliest_inspected_s == pytest.approx(earliest, rel=1e-12)
+        first_ok = [i for i in d.threats_considered.indices.tolist()
+                    if i not in dict(expected_late)]  # fmt: skip
+        assert (d.threat.index if d.threat else None) == (first_ok[0] if first_ok else None)
+        seen_late += len(expected_late)
+        seen_target += d.threat is not None
         busy = [i for i in range(n) if i not in free]
         assert all(math.isnan(d.round_trip_times_s[i]) for i in busy)
         if d.threat is None:
@@ -178,6 +196,11 @@ def test_decision_agrees_with_brute_force_on_random_situations() -> None:
             continue
         assert d.chosen_uav in free
         cand = [bool(np.isfinite(d.p_costs_kg[i])) for i in free]
+        target_deadline = d.threat.ahead_m / VG - margin
+        threat_xy = (d.threat.x_m, d.threat.y_m)
+        assert cand == [
+            math.dist(team.positions_m[i], threat_xy) / VA + 20.0 <= target_deadline for i in free
+        ]
         f = [float(team.fuel_used_kg[i]) for i in free]
         t = [float(d.round_trip_times_s[i]) for i in free]
         s = [float(d.rejoin_times_s[i]) for i in free]
@@ -187,6 +210,7 @@ def test_decision_agrees_with_brute_force_on_random_situations() -> None:
         assert d.uav_by_p == free[int(np.argmin(p_cost))]
         chosen_worst = worst[free.index(d.chosen_uav)]
         assert chosen_worst == pytest.approx(min(worst), rel=1e-12)  # whichever policy decided
+    assert seen_late > 20 and seen_target > 50  # both branches were exercised
 
 
 def test_chooser_uses_p1_when_the_fuel_condition_fails() -> None:
