@@ -232,6 +232,43 @@ def _stable_positive_root(a: FloatArray, b: FloatArray, c_neg: FloatArray) -> Fl
     return out
 
 
+def _first_waypoint_met(
+    cum: FloatArray,
+    wx: FloatArray,
+    wy: FloatArray,
+    px: FloatArray,
+    py: FloatArray,
+    s0: FloatArray,
+    vg: float,
+    va: float,
+) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.bool_]]:
+    """For each UAV, the first waypoint ahead at which the gap ``|p - c(t)| - Va t`` is <= 0.
+
+    The gap is strictly decreasing in ``t``, so that waypoint ends the segment on which the
+    UAV meets the convoy.  Returns the waypoint index and whether there is one.
+    """
+    n = s0.shape[0]
+    k_lo = int(np.searchsorted(cum, np.min(s0), side="right"))
+    k_hi = cum.shape[0]
+    if k_hi - k_lo > 64:
+        # Long routes: only waypoints up to the latest possible meeting point matter, since
+        # the UAV meets the convoy by |p - w| / (Va - Vg) for any route point w reached first.
+        c0x = np.interp(s0, cum, wx)
+        c0y = np.interp(s0, cum, wy)
+        reach = np.sqrt((px[:, 0] - c0x) ** 2 + (py[:, 0] - c0y) ** 2) / (va - vg)
+        latest_s = float(np.max(s0 + vg * reach))
+        k_hi = min(int(np.searchsorted(cum, latest_s, side="left")) + 2, k_hi)
+    cols = slice(k_lo, max(k_hi, k_lo))
+    t_k = (cum[None, cols] - s0[:, None]) * (1.0 / vg)
+    gap_k = np.sqrt((px - wx[cols]) ** 2 + (py - wy[cols]) ** 2) - va * t_k
+    met_mask = (gap_k <= 0.0) & (t_k > 0.0)
+    if met_mask.shape[1] == 0:
+        return np.zeros(n, dtype=np.intp), np.zeros(n, dtype=bool)
+    local = np.argmax(met_mask, axis=1)
+    met: npt.NDArray[np.bool_] = met_mask[np.arange(n), local]
+    return local + k_lo, met
+
+
 def intercept_times_s(
     route: Route,
     starts_m: npt.ArrayLike,
@@ -265,30 +302,15 @@ def intercept_times_s(
         out: FloatArray = np.sqrt((px[:, 0] - c[:, 0]) ** 2 + (py[:, 0] - c[:, 1]) ** 2) / va
         return np.broadcast_to(out, (n,)).copy()
     cum = route.cumulative_m
-    # Gap |p - c(t)| - Va t at the times the convoy reaches each waypoint ahead of it (n, K);
-    # it is strictly decreasing in t, so the first waypoint with gap <= 0 ends the segment
-    # on which the UAV meets the convoy.
-    k_lo = int(np.searchsorted(cum, np.min(s0), side="right"))
-    k_hi = cum.shape[0]
-    if k_hi - k_lo > 64:
-        # Long routes: only waypoints up to the latest possible meeting point matter, since
-        # the UAV meets the convoy by |p - c(s0)| / (Va - Vg) at the latest.
-        c0 = route.point_at(s0)
-        reach = np.sqrt((px[:, 0] - c0[:, 0]) ** 2 + (py[:, 0] - c0[:, 1]) ** 2) / (va - vg)
-        latest_s = float(np.max(s0 + vg * reach))
-        k_hi = min(int(np.searchsorted(cum, latest_s, side="left")) + 2, k_hi)
-    cols = slice(k_lo, max(k_hi, k_lo))
-    t_k = (cum[None, cols] - s0[:, None]) * (1.0 / vg)
-    gap_k = np.sqrt((px - wx[cols]) ** 2 + (py - wy[cols]) ** 2) - va * t_k
-    met_mask = (gap_k <= 0.0) & (t_k > 0.0)
-    rows = np.arange(n)
-    if met_mask.shape[1] == 0:
-        met_at = np.zeros(n, dtype=np.intp)
-        met = np.zeros(n, dtype=bool)
+    if p.shape[0] == 1:
+        # One start (a threat) and many convoy arcs: the gap at waypoint k is linear in the
+        # start arc s0, and is <= 0 exactly when s0 <= sigma_k = cum_k - Vg |p - w_k| / Va, so
+        # the first waypoint met is the first k whose running max of sigma reaches s0.
+        sigma = cum - (vg / va) * np.sqrt((px[0, 0] - wx) ** 2 + (py[0, 0] - wy) ** 2)
+        met_at = np.searchsorted(np.maximum.accumulate(sigma), s0, side="left")
+        met = met_at < cum.shape[0]
     else:
-        local = np.argmax(met_mask, axis=1)
-        met = met_mask[rows, local]
-        met_at = local + k_lo
+        met_at, met = _first_waypoint_met(cum, wx, wy, px, py, s0, vg, va)
     seg = np.clip(met_at - 1, 0, wx.shape[0] - 2)
     seg_len = cum[seg + 1] - cum[seg]
     ux, uy = (wx[seg + 1] - wx[seg]) / seg_len, (wy[seg + 1] - wy[seg]) / seg_len

@@ -141,3 +141,18 @@ def test_intercept_on_a_long_winding_route_is_the_earliest_meeting() -> None:
     for i in range(0, 40, 8):
         brute, step = _brute_force_intercept(route, starts[i], float(arcs[i]), 7.0, 20.0)
         assert brute - step <= t[i] <= brute + 1e-12
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_intercept_from_one_start_equals_the_general_solver(seed: int) -> None:
+    # One start and many convoy arcs (a threat, UAVs leaving it at different times) takes the
+    # linear-in-arc shortcut; repeating the start forces the general per-waypoint scan.
+    rng = np.random.default_rng(seed)
+    route = Route.from_waypoints(np.cumsum(rng.uniform(-50, 100, (120, 2)), axis=0))
+    start = rng.uniform(0, 3000, 2)
+    arcs = np.concatenate((rng.uniform(0, route.length_m, 500), route.cumulative_m))
+    shortcut = intercept_times_s(route, start, arcs, 6.0, 21.0)
+    general = intercept_times_s(route, np.tile(start, (arcs.size, 1)), arcs, 6.0, 21.0)
+    np.testing.assert_allclose(shortcut, general, rtol=1e-12, atol=1e-12)
+    met = route.convoy_position(arcs, 6.0, shortcut)
+    np.testing.assert_allclose(np.hypot(*(start - met).T), 21.0 * shortcut, atol=1e-7)
