@@ -47,6 +47,7 @@ MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
 REPOSITION_CHANGE_MODE = 1.0  # MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
 SPEED_TYPE_AIRSPEED = 0.0
 SPEED_TYPE_GROUNDSPEED = 1.0
+FIRST_WAYPOINT_SEQ = 2  # 0 is home, 1 the speed
 
 
 @dataclass(frozen=True)
@@ -125,7 +126,7 @@ def mission_items(
         MissionItemSpec(1, MAV_FRAME_MISSION, MAV_CMD_DO_CHANGE_SPEED, param1=speed_type,
                         param2=speed_m_s, param3=-1.0),
     ]
-    for seq, point in enumerate(points, start=2):
+    for seq, point in enumerate(points, start=FIRST_WAYPOINT_SEQ):
         items.append(MissionItemSpec(seq, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_NAV_WAYPOINT,
                                      x=_e7(point.lat_deg), y=_e7(point.lon_deg),
                                      z=point.alt_m - home_alt_m))
@@ -187,8 +188,14 @@ class FirmwareStrategy:
         items = mission_items(home, points, home.alt_m, speed_m_s, self.mission_speed_type)
         running = link.latest is not None and link.latest.mode == self.mode_name(self.auto_mode)
         await link.upload_mission_items(items)
-        if running:  # replaced while driving: continue along the new route from its start
-            await link.set_current_mission_item(1)
+        if running:
+            # Replaced while driving: continue along the new route from its first waypoint.  The
+            # speed item is sent as a command instead: ArduPilot reports the next NAV item as
+            # current after a DO item, so MAVSDK's set_current(1) would never see its answer.
+            await link.command_long(MAV_CMD_DO_CHANGE_SPEED,
+                                    (self.mission_speed_type, speed_m_s, -1.0),
+                                    f"setting the speed to {speed_m_s:g} m/s")
+            await link.set_current_mission_item(FIRST_WAYPOINT_SEQ)
 
     async def start_mission(self, link: FirmwareLink) -> None:
         self._last_reposition = None

@@ -21,6 +21,7 @@ import functools
 import json
 import logging
 import math
+import time
 from collections.abc import AsyncIterator, Callable, Sequence
 from typing import Any, TypeVar
 
@@ -55,6 +56,7 @@ MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAVLINK_MSG_ID_MISSION_CURRENT = 42
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1.0
 SLOW_RATE_HZ = 1.0
+MODE_CONFIRM_TIMEOUT_S = 3.0  # heartbeats come at 1 Hz
 
 __all__ = ["MavsdkHub", "MavsdkVehicle"]
 
@@ -312,8 +314,12 @@ class MavsdkVehicle:
     # --- FirmwareLink: what the strategies use -----------------------------------------------
 
     async def set_mode(self, custom_mode: int, what: str) -> None:
+        """DO_SET_MODE, then wait until the heartbeat shows the mode (so ``latest`` agrees)."""
         await self.command_long(MAV_CMD_DO_SET_MODE,
                                 (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, float(custom_mode)), what)
+        name = self._require_strategy().mode_name(custom_mode)
+        await self.wait_until(lambda s: s.mode == name, MODE_CONFIRM_TIMEOUT_S,
+                              f"{what} (waiting for the heartbeat to show {name})")
 
     async def command_long(self, command: int, params: Sequence[float], what: str) -> None:
         fields: dict[str, Any] = {"target_system": self._system_id, "target_component": 1,
@@ -336,9 +342,10 @@ class MavsdkVehicle:
 
     async def _send_command(self, name: str, fields: dict[str, Any], what: str) -> None:
         message = MavlinkMessage(name, 0, 0, self._system_id, 1, json.dumps(fields))
+        started = time.monotonic()
         ack = await self._call(what, self._plugins["direct"].send_command, message)
         result = int(json.loads(ack.fields_json).get("result", 0))
-        error = mavsdk_errors.ack_error(result, what, self.vehicle_id, self._said())
+        error = mavsdk_errors.ack_error(result, what, self.vehicle_id, self._said(started))
         if error is not None:
             raise error
 
@@ -349,7 +356,7 @@ class MavsdkVehicle:
             await self._call(what, param.set_param_float, name, float(value), raw=True)
         except ParamError as exc:
             if exc.result != ParamResult.WRONG_TYPE:
-                raise mavsdk_errors.translate(exc, what, self.vehicle_id, self._said()) from exc
+                raise mavsdk_errors.translate(exc, what, self.vehicle_id) from exc
             await self._call(what, param.set_param_int, name, round(value))
 
     async def action_takeoff(self, altitude_m: float) -> None:
@@ -413,19 +420,24 @@ class MavsdkVehicle:
             raise RuntimeError(f"{self.vehicle_id}: call connect() first")
         return self._strategy
 
-    def _said(self) -> list[str]:
-        return self._cache.recent_status_texts() if self._cache is not None else []
+    def _said(self, since: float) -> list[str]:
+        """What the vehicle said (STATUSTEXT) since a command was sent: explains refusals."""
+        if self._cache is None:
+            return []
+        return self._cache.recent_status_texts(since)
 
     async def _call(self, what: str, fn: Callable[..., T], *args: Any, raw: bool = False) -> T:
         """Run one blocking MAVSDK call on the hub's pool, translating its errors."""
         if self._cache is not None and not self._cache.link_ok:
             raise mavsdk_errors.link_down(what, self.vehicle_id)
+        started = time.monotonic()
         try:
             return await self._hub.call(fn, *args)
         except MavsdkError as exc:
             if raw:
                 raise
-            raise mavsdk_errors.translate(exc, what, self.vehicle_id, self._said()) from exc
+            said = self._said(started)
+            raise mavsdk_errors.translate(exc, what, self.vehicle_id, said) from exc
 
 
 def _finite(value: float) -> float:

@@ -158,9 +158,10 @@ class TelemetryCache:
 
     # --- event loop side ---------------------------------------------------------------------
 
-    def recent_status_texts(self) -> list[str]:
-        now = time.monotonic()
-        return [text for t, text in self._status_texts if now - t <= STATUS_TEXT_KEEP_S and text]
+    def recent_status_texts(self, since: float | None = None) -> list[str]:
+        """STATUSTEXTs of the last few seconds, or those after ``since`` (time.monotonic())."""
+        oldest = time.monotonic() - STATUS_TEXT_KEEP_S if since is None else since
+        return [text for t, text in self._status_texts if t >= oldest and text]
 
     def _publish(self) -> None:
         self._publish_pending = False

@@ -1,0 +1,202 @@
+"""The MAVSDK driver against the built-in simulator over real sockets (TCP on 127.0.0.1).
+
+Each test starts its own simulated world on ports of its own (34000 and up, away from the
+simulator's own tests) and connects to it through one MAVSDK hub.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import itertools
+import math
+import statistics
+import time
+from collections.abc import AsyncIterator, Callable
+
+import pytest
+
+from gcs.errors import CommandRejected, LinkLost, VehicleTimeout
+from gcs.geo import EnuPoint, GeoPoint, LocalFrame
+from gcs.vehicles.base import LoiterSetpoint, PositionVelocitySetpoint, Telemetry, VehicleKind
+from gcs.vehicles.fleet import Fleet, open_fleet
+
+world_module = pytest.importorskip("sitl.world")
+spec_module = pytest.importorskip("sitl.spec")
+
+pytestmark = [pytest.mark.e2e, pytest.mark.timeout(120)]
+
+HOME = spec_module.DEFAULT_HOME
+FRAME = LocalFrame(GeoPoint(HOME.lat_deg, HOME.lon_deg, HOME.alt_m))
+_ports = itertools.count(34000, 100)
+
+
+@contextlib.asynccontextmanager
+async def sim_fleet(
+    vehicles: str, *, speedup: float = 1.0, position_delay_s: float = 0.5,
+    timeout_s: float = 20.0, system_ids: list[int] | None = None,
+) -> AsyncIterator[tuple[object, Fleet]]:
+    base = next(_ports)
+    specs = spec_module.parse_vehicles(vehicles)
+    async with world_module.World(specs, HOME, speedup=speedup, tcp_base_port=base,
+                                  udp_base_port=None, position_delay_s=position_delay_s) as world:
+        urls = [f"tcp://127.0.0.1:{base + 10 * s.instance}" for s in specs]
+        async with open_fleet(urls, FRAME, timeout_s=timeout_s, system_ids=system_ids) as fleet:
+            yield world, fleet
+
+
+async def until(vehicle, done: Callable[[Telemetry], bool], timeout_s: float) -> Telemetry:
+    async with asyncio.timeout(timeout_s):
+        async for snap in vehicle.telemetry():
+            if done(snap):
+                return snap
+    raise AssertionError("telemetry ended")
+
+
+def cross_z(rel: tuple[float, float], vel: tuple[float, float, float]) -> float:
+    return rel[0] * vel[1] - rel[1] * vel[0]
+
+
+async def test_fleet_discovers_each_vehicle_and_streams_local_telemetry() -> None:
+    async with sim_fleet("copter:2,rover:1") as (_world, fleet):
+        assert [v.system_id for v in fleet] == [1, 2, 3]
+        assert [v.kind for v in fleet] == [VehicleKind.COPTER, VehicleKind.COPTER,
+                                           VehicleKind.ROVER]
+        assert fleet["rover-3"].kind is VehicleKind.ROVER
+        for v in fleet:  # homes are offset 5 m east per instance (sitl.spec)
+            first = await until(v, lambda s: True, 3.0)
+            assert first.position.distance_xy_m(EnuPoint(5.0 * (v.system_id - 1), 0.0)) < 0.5
+            assert first.link_ok and not first.armed
+        # The copter streams because we asked: count snapshots over one vehicle-clock second.
+        copter = fleet.vehicles[0]
+        first = await until(copter, lambda s: True, 3.0)
+        last = await until(copter, lambda s: s.time_s >= first.time_s + 2.0, 5.0)
+        assert last.time_s > first.time_s
+        count = 0
+        async with asyncio.timeout(5.0):
+            async for snap in copter.telemetry():
+                count += 1
+                if snap.time_s >= last.time_s + 1.0:
+                    break
+        assert 7 <= count <= 13  # 10 Hz on the vehicle's clock
+
+
+async def test_connect_gives_up_with_a_sentence_when_the_vehicle_never_gets_a_position() -> None:
+    with pytest.raises(VehicleTimeout, match=r"not ready to arm .*global position"):
+        async with sim_fleet("copter:1", position_delay_s=600.0, timeout_s=3.0):
+            pass
+
+
+async def test_a_command_the_vehicle_refuses_is_command_rejected() -> None:
+    async with sim_fleet("copter:1") as (_world, fleet):
+        copter = fleet.vehicles[0]
+        with pytest.raises(CommandRejected, match=r"copter-1: taking off was refused") as info:
+            await copter.takeoff(5.0)  # not armed: ArduCopter refuses NAV_TAKEOFF
+        assert str(info.value).endswith("then try again.")
+        assert not copter.latest.in_air
+
+
+async def test_copter_arms_takes_off_follows_setpoints_and_returns() -> None:
+    async with sim_fleet("copter:1", speedup=3.0) as (_world, fleet):
+        copter = fleet.vehicles[0]
+        await copter.arm()
+        await copter.takeoff(10.0)
+        assert copter.latest.position.z_m >= 9.4 and copter.latest.in_air
+        target = EnuPoint(25.0, 15.0, 12.0)
+        async with asyncio.timeout(40):
+            while copter.latest.position.distance_xy_m(target) > 1.0 or \
+                    abs(copter.latest.position.z_m - target.z_m) > 0.7:
+                await copter.follow(PositionVelocitySetpoint(target))
+                await asyncio.sleep(0.1 / 3.0)  # 10 Hz on the vehicle's clock
+        assert copter.latest.mode == "GUIDED"
+        # Velocity feed-forward: fly along y = 15 m eastward at 4 m/s.
+        t0 = copter.latest.time_s
+        samples = []
+        while copter.latest.time_s < t0 + 6.0:
+            dt = copter.latest.time_s - t0
+            await copter.follow(PositionVelocitySetpoint(
+                EnuPoint(25.0 + 4.0 * dt, 15.0, 12.0), (4.0, 0.0, 0.0)))
+            samples.append(copter.latest)
+            await asyncio.sleep(0.1 / 3.0)
+        late = [s for s in samples if s.time_s > t0 + 3.0]
+        assert statistics.median(s.velocity_enu_m_s[0] for s in late) == pytest.approx(4.0,
+                                                                                       abs=0.5)
+        assert max(abs(s.position.y_m - 15.0) for s in late) < 1.0
+        await copter.return_to_launch()
+        back = await until(copter, lambda s: s.mode == "RTL", 5.0)
+        home_dist = back.position.distance_xy_m(EnuPoint(0, 0))
+        later = await until(copter, lambda s: s.time_s > back.time_s + 6.0, 10.0)
+        assert later.position.distance_xy_m(EnuPoint(0, 0)) < home_dist - 5.0
+
+
+async def test_plane_takes_off_and_loiters_about_the_commanded_point() -> None:
+    async with sim_fleet("plane:1", speedup=10.0) as (_world, fleet):
+        plane = fleet.vehicles[0]
+        await plane.arm()
+        await plane.takeoff(40.0)
+        assert plane.latest.mode == "GUIDED" and plane.latest.position.z_m >= 37.0
+        center, radius_m = EnuPoint(50.0, 250.0, 60.0), 90.0
+        await plane.follow(LoiterSetpoint(center, radius_m, clockwise=False, speed_m_s=18.0))
+        # Settle onto the circle, then record one full orbit (2 pi r / v ~ 31 s).
+        start = await until(plane, lambda s: abs(s.position.distance_xy_m(center) - radius_m)
+                            < 5.0, 12.0)
+        settled = await until(plane, lambda s: s.time_s > start.time_s + 15.0, 6.0)
+        track = []
+        async with asyncio.timeout(8.0):
+            async for snap in plane.telemetry():
+                track.append(snap)
+                if snap.time_s > settled.time_s + 2 * math.pi * radius_m / 18.0:
+                    break
+        distances = [s.position.distance_xy_m(center) for s in track]
+        assert statistics.median(distances) == pytest.approx(radius_m, rel=0.05)
+        turning = [cross_z((s.position.x_m - center.x_m, s.position.y_m - center.y_m),
+                           s.velocity_enu_m_s) for s in track]
+        assert sum(1 for c in turning if c > 0) >= 0.95 * len(turning)  # counter-clockwise
+        airspeed = statistics.median(math.hypot(*s.velocity_enu_m_s[:2]) for s in track)
+        assert airspeed == pytest.approx(18.0, rel=0.1)  # DO_CHANGE_SPEED reached it
+        await plane.return_to_launch()
+        assert (await until(plane, lambda s: s.mode == "RTL", 3.0)).in_air
+
+
+async def test_rover_mission_upload_start_and_replace_while_driving() -> None:
+    async with sim_fleet("rover:1", speedup=10.0) as (_world, fleet):
+        rover = fleet.vehicles[0]
+        route = [EnuPoint(0.0, 40.0), EnuPoint(40.0, 40.0), EnuPoint(40.0, 80.0)]
+        await rover.upload_mission(route, speed_m_s=3.0)
+        await rover.arm()
+        await rover.start_mission()
+        driving = await until(rover, lambda s: s.mode == "AUTO" and s.position.y_m > 10.0, 6.0)
+        later = await until(rover, lambda s: s.time_s > driving.time_s + 5.0, 3.0)
+        speed = (later.position.y_m - driving.position.y_m) / (later.time_s - driving.time_s)
+        assert speed == pytest.approx(3.0, rel=0.1)
+        assert later.mission_item == 2  # item 0 home, 1 speed, 2 the first waypoint
+        # Replace the mission while it drives: a new route west.
+        new_route = [EnuPoint(-40.0, 30.0), EnuPoint(-40.0, 0.0)]
+        await rover.upload_mission(new_route, speed_m_s=4.0)
+        arrived = await until(rover, lambda s: s.position.distance_xy_m(new_route[0]) < 3.0,
+                              8.0)
+        assert arrived.mode == "AUTO" and arrived.position.x_m < -35.0
+        done = await until(rover, lambda s: s.position.distance_xy_m(new_route[1]) < 3.0, 6.0)
+        assert done.mission_item is not None and done.mission_item >= 3
+        await rover.hold()
+        assert (await until(rover, lambda s: s.mode == "HOLD", 3.0)).mode == "HOLD"
+
+
+async def test_link_loss_is_seen_about_3_s_after_the_last_heartbeat_and_recovers() -> None:
+    async with sim_fleet("copter:1,rover:1") as (world, fleet):
+        copter, rover = fleet.vehicles
+        await until(copter, lambda s: True, 3.0)
+        dropped_at = time.monotonic()
+        world.drop_link(copter.system_id)
+        lost = await until(copter, lambda s: not s.link_ok, 6.0)
+        lost_after_s = time.monotonic() - dropped_at
+        assert 1.8 <= lost_after_s <= 4.5  # 3 s after the last 1 Hz heartbeat
+        assert not lost.link_ok and rover.latest.link_ok  # the other vehicle is unaffected
+        started = time.monotonic()
+        with pytest.raises(LinkLost, match="no heartbeat"):
+            await copter.arm()
+        assert time.monotonic() - started < 0.5  # refused at once, not after MAVSDK's retries
+        world.restore_link(copter.system_id)
+        await until(copter, lambda s: s.link_ok, 4.0)
+        await copter.arm()  # commands work again
+        assert (await until(copter, lambda s: s.armed, 3.0)).armed
