@@ -20,10 +20,11 @@ from collections.abc import AsyncIterator, Callable
 from contextlib import AbstractAsyncContextManager
 from urllib.parse import urlsplit
 
-from fastapi import FastAPI, Request, Response
+from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
 from pydantic import SecretStr
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from gcs import __version__
 from gcs.api.auth import TokenCheck, generate_token
@@ -119,12 +120,31 @@ def _add_security_headers(app: FastAPI, settings: Settings) -> None:
             img_src += f" {parts.scheme}://{parts.netloc}"
     csp = (f"default-src 'self'; img-src {img_src}; connect-src 'self' ws: wss:; "
            "frame-ancestors 'none'")
+    app.add_middleware(SecurityHeaders, csp=csp)
 
-    @app.middleware("http")
-    async def security_headers(request: Request, call_next: Callable[..., object]) -> Response:
-        response: Response = await call_next(request)  # type: ignore[misc]
-        response.headers["X-Content-Type-Options"] = "nosniff"
-        path = request.url.path
-        if path == "/" or path.startswith("/static/"):
-            response.headers["Content-Security-Policy"] = csp
-        return response
+
+class SecurityHeaders:
+    """ASGI middleware: ``nosniff`` everywhere; the dashboard gets a CSP that allows only this
+    server (and the tile server, when configured): no CDN, no inline script."""
+
+    def __init__(self, app: ASGIApp, csp: str) -> None:
+        self.app = app
+        self.csp = csp.encode()
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        path: str = scope.get("path", "")
+        dashboard = path == "/" or path.startswith("/static/")
+
+        async def with_headers(message: Message) -> None:
+            if message["type"] == "http.response.start":
+                headers = list(message.get("headers", []))
+                headers.append((b"x-content-type-options", b"nosniff"))
+                if dashboard:
+                    headers.append((b"content-security-policy", self.csp))
+                message = {**message, "headers": headers}
+            await send(message)
+
+        await self.app(scope, receive, with_headers)

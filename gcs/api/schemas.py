@@ -113,8 +113,9 @@ class ConvoyPublic(BaseModel):
 
 
 class RoutePublic(BaseModel):
-    waypoints: list[GeoPointPublic]
-    geometry: LineStringGeometry
+    waypoints: list[GeoPointPublic]  # the operator's route (what the edits change)
+    geometry: LineStringGeometry  # the same as a line
+    driven: LineStringGeometry  # what the rovers drive now (with re-planned detours)
 
 
 class ThreatPublic(BaseModel):

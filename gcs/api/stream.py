@@ -92,7 +92,7 @@ async def stream(ws: WebSocket) -> None:
         last_seq = 0
         async for ev in facade.subscribe():
             last_seq = ev.seq
-            await outbox.put(json.dumps({"type": "event", "data": event_view(ev)}))
+            await outbox.put(json.dumps({"type": "event", "data": event_view(ev, cache.view.geo)}))
         await outbox.put(json.dumps({"type": "lagged", "data": {"last_seq": last_seq}}))
         await outbox.put(None)
 

@@ -106,9 +106,16 @@ def _inf_to_big(x: float) -> float:
     return x if math.isfinite(x) else 1e308
 
 
-def event_view(e: Event) -> dict[str, Any]:
+def event_view(e: Event, geo: GeoView) -> dict[str, Any]:
+    """An event; a local position in its data (``x_m``, ``y_m``) also as ``lat_deg``/``lon_deg``."""
+    data = e.data
+    x, y = data.get("x_m"), data.get("y_m")
+    if (isinstance(x, int | float) and isinstance(y, int | float) and "lat_deg" not in data
+            and math.isfinite(x) and math.isfinite(y)):
+        lon, lat, _ = geo.coords([EnuPoint(float(x), float(y))])[0]
+        data = {**data, "lat_deg": lat, "lon_deg": lon}
     return {"seq": e.seq, "time_s": e.time_s, "kind": e.kind.value, "message": e.message,
-            "data": e.data}
+            "data": data}
 
 
 class SnapshotView:
@@ -165,10 +172,11 @@ def protection_view(p: ProtectionStatus, slot_c: list[Coords]) -> dict[str, Any]
     }
 
 
-def route_view(geo: GeoView, route: Sequence[EnuPoint]) -> dict[str, Any]:
+def route_view(geo: GeoView, route: Sequence[EnuPoint], driven: Sequence[EnuPoint]
+               ) -> dict[str, Any]:
     cs = geo.coords(list(route))
     return {"waypoints": [{"lat_deg": c[1], "lon_deg": c[0], "alt_m": c[2]} for c in cs],
-            "geometry": _line(cs)}
+            "geometry": _line(cs), "driven": _line(geo.coords(list(driven)))}
 
 
 def geofence_view(geo: GeoView, fence: Geofence) -> dict[str, Any]:

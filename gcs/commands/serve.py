@@ -83,5 +83,9 @@ def run_serve(args: argparse.Namespace) -> int:
     config = uvicorn.Config(app, host=settings.host, port=settings.port, lifespan="on",
                             access_log=args.access_log, log_level="warning", ws="websockets-sansio",
                             timeout_graceful_shutdown=3)
-    uvicorn.Server(config).run()
+    try:
+        uvicorn.Server(config).run()
+    except KeyboardInterrupt:  # uvicorn re-raises Ctrl-C after its graceful shutdown
+        pass
+    print("gcs serve: stopped (station and vehicles closed)")
     return 0

@@ -16,7 +16,7 @@ Index = Annotated[int, Path(ge=0, le=10_000, description="0-based waypoint index
 
 @router.get("", response_model=ConvoyPublic, dependencies=[ReadAuth],
             summary="The convoy: position, speed, route with progress")
-def get_convoy(facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
+async def get_convoy(facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
     cv = facade.snapshot().convoy
     cs = view.geo.coords([cv.position, *cv.route, *cv.original_route])
     n = len(cv.route)
@@ -24,9 +24,10 @@ def get_convoy(facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
 
 
 @router.get("/route", response_model=RoutePublic, dependencies=[ReadAuth],
-            summary="The route the convoy drives now (after any re-plan)")
-def get_route(facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
-    return route_view(view.geo, facade.snapshot().convoy.route)
+            summary="The operator's route, and the route driven now (after re-plans)")
+async def get_route(facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
+    convoy = facade.snapshot().convoy
+    return route_view(view.geo, convoy.original_route, convoy.route)
 
 
 @router.post("/route/waypoints", response_model=RoutePublic, status_code=201,
@@ -37,7 +38,7 @@ async def add_waypoint(body: WaypointCreate, facade: FacadeDep, view: ViewDep) -
         route = await facade.append_waypoint(point)
     else:
         route = await facade.insert_waypoint(body.index, point)
-    return route_view(view.geo, route)
+    return route_view(view.geo, route, facade.snapshot().convoy.route)
 
 
 @router.put("/route/waypoints/{index}", response_model=RoutePublic, dependencies=[WriteAuth],
@@ -45,10 +46,11 @@ async def add_waypoint(body: WaypointCreate, facade: FacadeDep, view: ViewDep) -
 async def replace_waypoint(index: Index, body: PositionCreate, facade: FacadeDep,
                            view: ViewDep) -> dict[str, Any]:
     route = await facade.replace_waypoint(index, view.geo.to_enu(body.lat_deg, body.lon_deg))
-    return route_view(view.geo, route)
+    return route_view(view.geo, route, facade.snapshot().convoy.route)
 
 
 @router.delete("/route/waypoints/{index}", response_model=RoutePublic,
                dependencies=[WriteAuth], summary="Remove waypoint `index`")
 async def remove_waypoint(index: Index, facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
-    return route_view(view.geo, await facade.remove_waypoint(index))
+    route = await facade.remove_waypoint(index)
+    return route_view(view.geo, route, facade.snapshot().convoy.route)

@@ -15,14 +15,14 @@ router = APIRouter(prefix="/api/fleet", tags=["fleet"], dependencies=[ReadAuth])
 
 
 @router.get("", response_model=list[UavPublic], summary="Every UAV of the fleet")
-def list_uavs(facade: FacadeDep, view: ViewDep) -> list[dict[str, Any]]:
+async def list_uavs(facade: FacadeDep, view: ViewDep) -> list[dict[str, Any]]:
     uavs = facade.snapshot().uavs
     coords = view.geo.coords([u.position for u in uavs])
     return [uav_view(u, c) for u, c in zip(uavs, coords, strict=True)]
 
 
 @router.get("/{uav_id}", response_model=UavPublic, summary="One UAV")
-def get_uav(uav_id: str, facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
+async def get_uav(uav_id: str, facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
     for u in facade.snapshot().uavs:
         if u.uav_id == uav_id:
             return uav_view(u, view.geo.coords([u.position])[0])

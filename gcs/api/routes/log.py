@@ -6,7 +6,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Query
 
-from gcs.api.deps import FacadeDep, ReadAuth
+from gcs.api.deps import FacadeDep, ReadAuth, ViewDep
 from gcs.api.schemas import DecisionPublic, EventPublic
 from gcs.api.views import decision_view, event_view
 from gcs.station.state import EventKind
@@ -19,16 +19,17 @@ Seconds = Annotated[float | None, Query(allow_inf_nan=False, ge=-1e12, le=1e12)]
 
 @router.get("/decisions", response_model=list[DecisionPublic],
             summary="Dispatch decisions, oldest first, each with every UAV's projected cost")
-def list_decisions(facade: FacadeDep, offset: Offset = 0, limit: Limit = 100
+async def list_decisions(facade: FacadeDep, offset: Offset = 0, limit: Limit = 100
                    ) -> list[dict[str, Any]]:
     return [decision_view(d) for d in facade.decisions(offset=offset, limit=limit)]
 
 
 @router.get("/events", response_model=list[EventPublic],
             summary="The event log, oldest first, filtered by kind and mission time, paged")
-def list_events(facade: FacadeDep, kind: Annotated[EventKind | None, Query()] = None,
-                since_s: Seconds = None, until_s: Seconds = None, offset: Offset = 0,
+async def list_events(facade: FacadeDep, view: ViewDep,
+                      kind: Annotated[EventKind | None, Query()] = None,
+                      since_s: Seconds = None, until_s: Seconds = None, offset: Offset = 0,
                 limit: Limit = 100) -> list[dict[str, Any]]:
     events = facade.events(kind=kind, since_s=since_s, until_s=until_s, offset=offset,
                            limit=limit)
-    return [event_view(e) for e in events]
+    return [event_view(e, view.geo) for e in events]

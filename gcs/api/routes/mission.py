@@ -22,7 +22,7 @@ router = APIRouter(prefix="/api", tags=["mission"])
 
 @router.get("/mission", response_model=MissionPublic, dependencies=[ReadAuth],
             summary="Mission phase, origin, geofence (GeoJSON) and the dashboard's settings")
-def get_mission(facade: FacadeDep, view: ViewDep, settings: SettingsDep,
+async def get_mission(facade: FacadeDep, view: ViewDep, settings: SettingsDep,
                 request: Request) -> dict[str, Any]:
     s = facade.snapshot()
     o = facade.frame.origin
@@ -40,13 +40,13 @@ def get_mission(facade: FacadeDep, view: ViewDep, settings: SettingsDep,
 @router.get("/snapshot", response_model=SnapshotPublic, dependencies=[ReadAuth],
             summary="Everything at once: fleet, convoy, threats, protection, last decision "
                     "(what the stream sends)")
-def get_snapshot(facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
+async def get_snapshot(facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
     return view.snapshot(facade.snapshot())
 
 
 @router.get("/protection", response_model=ProtectionPublic, dependencies=[ReadAuth],
             summary="The protection plan: team needed and present, schedule, covered now")
-def get_protection(facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
+async def get_protection(facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
     p = facade.snapshot().protection
     return protection_view(p, view.geo.coords([sl.reference for sl in p.slots]))
 
@@ -59,7 +59,7 @@ async def post_command(body: CommandCreate, facade: FacadeDep, view: ViewDep) ->
 
 @router.get("/health", response_model=HealthPublic,
             summary="Is the station running; its control loop's rate and jitter")
-def get_health(request: Request) -> dict[str, Any]:
+async def get_health(request: Request) -> dict[str, Any]:
     state = request.app.state
     facade = getattr(state, "facade", None)
     stopped = facade is None or getattr(state, "station_error", None) is not None

@@ -35,7 +35,7 @@ def _one(t: Threat, view: ViewDep) -> dict[str, Any]:
 
 @router.get("", response_model=list[ThreatPublic], dependencies=[ReadAuth],
             summary="Threats with their state (filter by state)")
-def list_threats(facade: FacadeDep, view: ViewDep,
+async def list_threats(facade: FacadeDep, view: ViewDep,
                  state: Annotated[ThreatState | None, Query()] = None) -> list[dict[str, Any]]:
     threats = [t for t in facade.snapshot().threats if state is None or t.state == state]
     coords = view.geo.coords([t.position for t in threats])
@@ -44,7 +44,7 @@ def list_threats(facade: FacadeDep, view: ViewDep,
 
 @router.get("/{threat_id}", response_model=ThreatPublic, dependencies=[ReadAuth],
             summary="One threat")
-def get_threat(threat_id: ThreatId, facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
+async def get_threat(threat_id: ThreatId, facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
     return _one(_known(facade, threat_id), view)
 
 
