@@ -10,19 +10,51 @@
 Each address is one vehicle.  When the system ids are not given they are discovered: all
 connections are opened and the fleet waits until as many autopilots as addresses have answered.
 All vehicles connect (discovery, telemetry rates, health) concurrently.
+
+The lines ``python -m sitl`` prints (built-in or real ArduPilot SITL), such as
+``copter sysid 1: tcp://127.0.0.1:5760 udp://127.0.0.1:14550``, give addresses and system ids
+through :func:`parse_address_line`.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import re
 from collections.abc import AsyncIterator, Iterator, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 from gcs.errors import ConnectionFailed, GcsError, InputError
 from gcs.geo import LocalFrame
+from gcs.vehicles.base import VehicleKind
 from gcs.vehicles.mavsdk_driver import MavsdkVehicle
-from gcs.vehicles.mavsdk_hub import DEFAULT_WORKERS, MavsdkHub
+from gcs.vehicles.mavsdk_hub import DEFAULT_WORKERS, MavsdkHub, normalize_url
+
+_ADDRESS_LINE = re.compile(
+    r"^\s*(?P<kind>[a-z]+)\s+sysid\s+(?P<sysid>\d+):\s+(?P<tcp>tcp://[^\s]+)(?:\s+udp://\S+)?\s*$")
+
+
+@dataclass(frozen=True)
+class AnnouncedVehicle:
+    """One vehicle as the simulator launcher announced it."""
+
+    kind: VehicleKind
+    system_id: int
+    url: str  # the MAVSDK connection URL (its TCP address)
+
+
+def parse_address_line(line: str) -> AnnouncedVehicle:
+    """``copter sysid 1: tcp://127.0.0.1:5760 [udp://...]`` -> kind, system id and URL."""
+    match = _ADDRESS_LINE.match(line)
+    if match is None:
+        raise InputError(f"{line.strip()!r} is not a simulator address line like "
+                         "'copter sysid 1: tcp://127.0.0.1:5760'")
+    try:
+        kind = VehicleKind(match["kind"])
+    except ValueError:
+        raise InputError(f"unknown vehicle type {match['kind']!r} in {line.strip()!r}") from None
+    return AnnouncedVehicle(kind, int(match["sysid"]), normalize_url(match["tcp"]))
 
 
 class Fleet:

@@ -19,7 +19,7 @@ import pytest
 from gcs.errors import CommandRejected, LinkLost, VehicleTimeout
 from gcs.geo import EnuPoint, GeoPoint, LocalFrame
 from gcs.vehicles.base import LoiterSetpoint, PositionVelocitySetpoint, Telemetry, VehicleKind
-from gcs.vehicles.fleet import Fleet, open_fleet
+from gcs.vehicles.fleet import Fleet, open_fleet, parse_address_line
 
 world_module = pytest.importorskip("sitl.world")
 spec_module = pytest.importorskip("sitl.spec")
@@ -34,13 +34,20 @@ _ports = itertools.count(34000, 100)
 @contextlib.asynccontextmanager
 async def sim_fleet(
     vehicles: str, *, speedup: float = 1.0, position_delay_s: float = 0.5,
-    timeout_s: float = 20.0, system_ids: list[int] | None = None,
+    timeout_s: float = 20.0, from_address_lines: bool = False,
 ) -> AsyncIterator[tuple[object, Fleet]]:
+    """A world and a fleet connected to it: by discovery, or from the launcher's address lines."""
     base = next(_ports)
     specs = spec_module.parse_vehicles(vehicles)
     async with world_module.World(specs, HOME, speedup=speedup, tcp_base_port=base,
                                   udp_base_port=None, position_delay_s=position_delay_s) as world:
-        urls = [f"tcp://127.0.0.1:{base + 10 * s.instance}" for s in specs]
+        if from_address_lines:
+            announced = [parse_address_line(line) for line in world.address_lines()]
+            urls = [a.url for a in announced]
+            system_ids: list[int] | None = [a.system_id for a in announced]
+        else:
+            urls = [f"tcp://127.0.0.1:{base + 10 * s.instance}" for s in specs]
+            system_ids = None
         async with open_fleet(urls, FRAME, timeout_s=timeout_s, system_ids=system_ids) as fleet:
             yield world, fleet
 
@@ -88,9 +95,9 @@ async def test_connect_gives_up_with_a_sentence_when_the_vehicle_never_gets_a_po
 
 
 async def test_a_command_the_vehicle_refuses_is_command_rejected() -> None:
-    async with sim_fleet("copter:1") as (_world, fleet):
-        copter = fleet.vehicles[0]
-        with pytest.raises(CommandRejected, match=r"copter-1: taking off was refused") as info:
+    async with sim_fleet("rover:1,copter:1", from_address_lines=True) as (_world, fleet):
+        copter = fleet["copter-2"]
+        with pytest.raises(CommandRejected, match=r"copter-2: taking off was refused") as info:
             await copter.takeoff(5.0)  # not armed: ArduCopter refuses NAV_TAKEOFF
         assert str(info.value).endswith("then try again.")
         assert not copter.latest.in_air

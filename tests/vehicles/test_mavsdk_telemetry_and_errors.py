@@ -13,11 +13,12 @@ from mavsdk.plugins.action import ActionError, ActionResult
 from mavsdk.plugins.mission_raw import MissionRawError, MissionRawResult
 from mavsdk.plugins.offboard import OffboardError, OffboardResult
 
-from gcs.errors import CommandRejected, LinkLost, VehicleTimeout
+from gcs.errors import CommandRejected, InputError, LinkLost, VehicleTimeout
 from gcs.geo import GeoPoint, LocalFrame
 from gcs.vehicles import mavsdk_errors
 from gcs.vehicles.ardupilot import ArduCopter
 from gcs.vehicles.base import VehicleKind
+from gcs.vehicles.fleet import parse_address_line
 from gcs.vehicles.mavsdk_hub import normalize_url
 from gcs.vehicles.mavsdk_telemetry import TelemetryCache
 
@@ -182,3 +183,14 @@ def test_command_acks_map_mav_results() -> None:
 def test_tcp_urls_are_spelled_the_way_mavsdk_4_wants() -> None:
     assert normalize_url("tcp://127.0.0.1:5760") == "tcpout://127.0.0.1:5760"
     assert normalize_url("udpin://0.0.0.0:14550") == "udpin://0.0.0.0:14550"
+
+
+def test_launcher_address_lines_give_kind_system_id_and_url() -> None:
+    builtin = parse_address_line("plane sysid 3: tcp://127.0.0.1:5780 udp://127.0.0.1:14570")
+    assert (builtin.kind, builtin.system_id, builtin.url) == (
+        VehicleKind.PLANE, 3, "tcpout://127.0.0.1:5780")
+    real = parse_address_line("copter sysid 1: tcp://127.0.0.1:5760")  # real SITL: no UDP
+    assert (real.kind, real.system_id) == (VehicleKind.COPTER, 1)
+    for bad in ("copter sysid x: tcp://a:1", "boat sysid 1: tcp://127.0.0.1:5760", ""):
+        with pytest.raises(InputError):
+            parse_address_line(bad)
