@@ -136,6 +136,10 @@ class MissionStore:
         if not 0 <= msg.seq < len(self._upload):
             v.mav.mission_ack_send(*self._upload_peer, mav.MAV_MISSION_INVALID_SEQUENCE, mtype)
             return
+        if not is_int and not (math.isfinite(msg.x) and math.isfinite(msg.y)):
+            self._upload = None
+            v.mav.mission_ack_send(*self._upload_peer, mav.MAV_MISSION_INVALID_PARAM5_X, mtype)
+            return
         x, y = (msg.x, msg.y) if is_int else (round(msg.x * 1e7), round(msg.y * 1e7))
         item = MissionItem(msg.seq, msg.frame, msg.command, msg.autocontinue,
                            (msg.param1, msg.param2, msg.param3, msg.param4), x, y, msg.z)

@@ -8,7 +8,8 @@ that sent to the socket most recently, as ArduPilot's ``udpin`` serial ports do)
 :class:`LinkFaults` are the fault switches of the link (all mutable at any time):
 
 - ``link_up = False`` drops everything in both directions (the vehicle goes silent and deaf);
-- ``loss_in_pct`` / ``loss_out_pct`` drop that share of packets to / from the vehicle;
+- ``loss_in_pct`` / ``loss_out_pct`` drop that share of packets to / from the vehicle (each
+  packet independently);
 - ``latency_s`` delays every packet in both directions by that many wall-clock seconds.
 """
 
@@ -50,6 +51,8 @@ class LinkFaults:
         self.latency_s = latency_s
 
     def passes_in(self) -> bool:
+        """Whether one received packet gets through (TCP reads can hold several packets, so
+        the receiver asks once per parsed packet)."""
         lost = self.loss_in_pct > 0 and self.rng.random() * 100 < self.loss_in_pct
         if not self.link_up or lost:
             self.dropped_in += 1
@@ -171,7 +174,7 @@ class VehicleTransport:
         self._closed_cb(channel)
 
     def deliver(self, channel: object, data: bytes) -> None:
-        if not self.faults.passes_in():
+        if not self.faults.link_up:  # loss is applied per parsed packet, by the receiver
             return
         if self.faults.latency_s > 0 and self._loop is not None:
             self._loop.call_later(self.faults.latency_s, self._receive, channel, data)

@@ -223,6 +223,8 @@ class SimVehicle:
             log.debug("sysid %d: unparsable input dropped: %s", self.sysid, exc)
             return
         for msg in messages:
+            if not self.faults.passes_in():
+                continue
             try:
                 self._dispatch(msg)
             except Exception:

@@ -160,12 +160,14 @@ def position_target(v: SimVehicle, msg: mav.MAVLink_message) -> PositionTarget |
         return None
     mask = msg.type_mask
     use_pos, use_vel = (mask & _IGNORE_POS) != _IGNORE_POS, (mask & _IGNORE_VEL) != _IGNORE_VEL
-    values = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
+    is_global = msg.get_type() == "SET_POSITION_TARGET_GLOBAL_INT"
+    position = (msg.lat_int, msg.lon_int, msg.alt) if is_global else (msg.x, msg.y, msg.z)
+    values = (*position, msg.vx, msg.vy, msg.vz)
     if not all(math.isfinite(float(x)) for x in values) or not (use_pos or use_vel):
         return None
     s = v.state
     ve, vn, vu = msg.vy, msg.vx, -msg.vz
-    if msg.get_type() == "SET_POSITION_TARGET_GLOBAL_INT":
+    if is_global:
         if msg.coordinate_frame not in _GLOBAL_FRAMES:
             return None
         lat, lon = msg.lat_int / 1e7, msg.lon_int / 1e7

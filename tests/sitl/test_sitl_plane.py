@@ -1,0 +1,114 @@
+"""The simulated ArduPlane over MAVLink: TAKEOFF mode, loiter radius via DO_REPOSITION, speed.
+
+The loiter radius is measured from the GLOBAL_POSITION_INT track (converted with pymap3d, not
+with the simulator's own frame code) after the plane has settled on the circle, and compared
+with the commanded radius and with the minimum turn radius R = v^2 / (g tan(bank_max)).
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+
+import pymap3d
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from sitl.spec import parse_vehicles
+from sitl.vehicle import SimVehicle
+from tests.sitl.sim_support import MavClient, running_world
+
+pytestmark = [pytest.mark.e2e, pytest.mark.timeout(120)]
+TAKEOFF, GUIDED, LOITER = 13, 15, 12
+ACCEPTED, FAILED = mav.MAV_RESULT_ACCEPTED, mav.MAV_RESULT_FAILED
+SPEEDUP = 40.0
+GRAVITY = 9.80665
+CRUISE_M_S, BANK_DEG = 16.0, 45.0  # ArduPlane defaults AIRSPEED_CRUISE, ROLL_LIMIT_DEG
+R_MIN = CRUISE_M_S**2 / (GRAVITY * math.tan(math.radians(BANK_DEG)))
+
+
+async def _airborne_plane(c: MavClient) -> None:
+    await c.recv("HEARTBEAT", 3)
+    assert await c.set_interval(1, mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 10) == ACCEPTED
+    await c.recv("HOME_POSITION", 5)
+    assert await c.command(1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ACCEPTED
+    # ArduPlane does not take off on NAV_TAKEOFF (in GUIDED or otherwise): TAKEOFF mode does
+    assert await c.command(1, mav.MAV_CMD_NAV_TAKEOFF, *[0] * 6, 50.0) == \
+        mav.MAV_RESULT_UNSUPPORTED
+    assert await c.set_mode(1, TAKEOFF) == ACCEPTED
+    await c.recv("GLOBAL_POSITION_INT", 60, lambda m: m.relative_alt > 45_000)
+
+
+async def _track_radii(c: MavClient, v: SimVehicle, center: tuple[float, float],
+                       settle_s: float, sample_s: float) -> list[float]:
+    """Distances of the track from the centre over sample_s simulated seconds."""
+    first = await c.recv("GLOBAL_POSITION_INT", 10)
+    t0 = first.time_boot_ms
+    radii: list[float] = []
+    while True:
+        m = await c.recv("GLOBAL_POSITION_INT", 10)
+        t_s = (m.time_boot_ms - t0) / 1000
+        if t_s < settle_s:
+            continue
+        if t_s > settle_s + sample_s:
+            return radii
+        e, n, _ = pymap3d.geodetic2enu(m.lat / 1e7, m.lon / 1e7, 0.0, center[0], center[1], 0.0)
+        radii.append(math.hypot(float(e), float(n)))
+
+
+async def _reposition(c: MavClient, v: SimVehicle, north_m: float, radius_m: float) -> tuple:
+    lat, lon = v.origin.to_geo(0.0, north_m)
+    result = await c.command_int(1, mav.MAV_CMD_DO_REPOSITION,
+                                 mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                                 [-1, mav.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, radius_m, 0],
+                                 lat, lon, 60.0)
+    assert result == ACCEPTED
+    return lat, lon
+
+
+@pytest.mark.parametrize("radius_m", [R_MIN * 1.5, 120.0, -150.0])
+async def test_plane_loiters_at_the_commanded_radius(radius_m: float) -> None:
+    async with running_world(parse_vehicles("plane:1"), speedup=SPEEDUP,
+                             position_delay_s=1.0) as world:
+        v = world.vehicles[0]
+        c = await MavClient.connect(v.config.tcp_port)
+        await _airborne_plane(c)
+        center = await _reposition(c, v, 400.0, radius_m)
+        assert v.mode == GUIDED
+        period_s = 2 * math.pi * abs(radius_m) / CRUISE_M_S
+        radii = await _track_radii(c, v, center, settle_s=90.0, sample_s=1.5 * period_s)
+        assert len(radii) > 50
+        mean = statistics.fmean(radii)
+        assert abs(mean - abs(radius_m)) <= 0.05 * abs(radius_m), mean
+        assert max(abs(r - abs(radius_m)) for r in radii) <= 0.05 * abs(radius_m)
+        await c.aclose()
+
+
+async def test_plane_never_flies_tighter_than_its_minimum_turn_radius() -> None:
+    async with running_world(parse_vehicles("plane:1"), speedup=SPEEDUP,
+                             position_delay_s=1.0) as world:
+        v = world.vehicles[0]
+        c = await MavClient.connect(v.config.tcp_port)
+        await _airborne_plane(c)
+        center = await _reposition(c, v, 300.0, R_MIN / 3)
+        period_s = 2 * math.pi * R_MIN / CRUISE_M_S
+        radii = await _track_radii(c, v, center, settle_s=60.0, sample_s=2 * period_s)
+        assert min(radii) >= R_MIN, (min(radii), R_MIN)
+        assert statistics.fmean(radii) <= 1.25 * R_MIN  # it does fly its tightest circle
+        await c.aclose()
+
+
+async def test_plane_change_speed_within_its_airspeed_range_only() -> None:
+    async with running_world(parse_vehicles("plane:1"), speedup=SPEEDUP,
+                             position_delay_s=1.0) as world:
+        v = world.vehicles[0]
+        c = await MavClient.connect(v.config.tcp_port)
+        await _airborne_plane(c)
+        await _reposition(c, v, 300.0, 100.0)
+        assert await c.command(1, mav.MAV_CMD_DO_CHANGE_SPEED, 0, 30.0, -1) == FAILED  # > max
+        assert await c.command(1, mav.MAV_CMD_DO_CHANGE_SPEED, 0, 5.0, -1) == FAILED  # < min
+        assert await c.command(1, mav.MAV_CMD_DO_CHANGE_SPEED, 0, 20.0, -1) == ACCEPTED
+        await c.set_interval(1, mav.MAVLINK_MSG_ID_VFR_HUD, 5)
+        hud = await c.recv("VFR_HUD", 20, lambda m: abs(m.airspeed - 20.0) < 0.5)
+        assert hud.airspeed <= 22.0
+        await c.aclose()
