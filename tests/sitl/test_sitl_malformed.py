@@ -32,6 +32,13 @@ _INT_RANGES = {"uint8_t": (0, 255), "int8_t": (-128, 127), "uint16_t": (0, 65535
 _ODD_FLOATS = (math.nan, math.inf, -math.inf, 1e30, -1e30, 0.0, -1.0, 1.0)
 
 
+def _random_value(rng: random.Random, ftype: str) -> float | int:
+    if ftype in ("float", "double"):
+        return rng.choice(_ODD_FLOATS) if rng.random() < 0.5 else rng.uniform(-1e4, 1e4)
+    low, high = _INT_RANGES[ftype]
+    return rng.choice((low, high, 0, 1, rng.randint(low, high)))
+
+
 def _random_message(rng: random.Random, name: str, target: int) -> mav.MAVLink_message:
     cls = mav.mavlink_map[getattr(mav, f"MAVLINK_MSG_ID_{name}")]
     values = []
@@ -46,12 +53,8 @@ def _random_message(rng: random.Random, name: str, target: int) -> mav.MAVLink_m
         if ftype == "char":
             values.append(bytes(rng.randrange(32, 127) for _ in range(length)))
             continue
-        def one() -> float | int:
-            if ftype in ("float", "double"):
-                return rng.choice(_ODD_FLOATS) if rng.random() < 0.5 else rng.uniform(-1e4, 1e4)
-            low, high = _INT_RANGES[ftype]
-            return rng.choice((low, high, 0, 1, rng.randint(low, high)))
-        values.append([one() for _ in range(length)] if length else one())
+        values.append([_random_value(rng, ftype) for _ in range(length)] if length
+                      else _random_value(rng, ftype))
     return cls(*values)
 
 

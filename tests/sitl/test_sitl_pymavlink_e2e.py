@@ -103,7 +103,6 @@ async def _fly(v: SimVehicle) -> None:
 
 async def test_pymavlink_flies_three_copters_and_a_rover() -> None:
     async with running_world(parse_vehicles("copter:3,rover:1"), speedup=5,
-                             position_delay_s=2.0) as world:
-        async with asyncio.TaskGroup() as tg:
-            for v in world.vehicles:
-                tg.create_task(_fly(v))
+                             position_delay_s=2.0) as world, asyncio.TaskGroup() as tg:
+        for v in world.vehicles:
+            tg.create_task(_fly(v))
