@@ -1,0 +1,93 @@
+"""The dashboard in a real browser: Debian's chromium driven by Playwright, against gcs serve."""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+from urllib.parse import urlsplit
+
+import pytest
+
+from tests.api.server import TOKEN, point_ahead_of_convoy, running_server
+
+CHROMIUM = "/usr/bin/chromium"
+pytestmark = [
+    pytest.mark.e2e,
+    pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="needs Debian's chromium (.ci/run)"),
+]
+playwright_api = pytest.importorskip("playwright.sync_api")
+
+
+def test_dashboard_shows_the_fleet_moving_and_reports_a_threat_by_click(tmp_path: Path) -> None:
+    with running_server(tmp_path, speedup=5.0) as srv, playwright_api.sync_playwright() as pw:
+        srv.wait_for("the convoy to move", lambda: (
+            (s := srv.get("/api/snapshot"))["phase"] == "escorting"
+            and s["convoy"]["speed_m_s"] > 1.0), timeout_s=60)
+        browser = pw.chromium.launch(
+            executable_path=CHROMIUM,
+            args=["--headless", "--no-sandbox", "--disable-gpu",
+                  "--disable-background-networking"])
+        try:
+            page = browser.new_page(viewport={"width": 1400, "height": 850})
+            hosts: set[str] = set()
+            problems: list[str] = []
+            page.on("request", lambda req: hosts.add(urlsplit(req.url).netloc))
+            page.on("pageerror", lambda exc: problems.append(str(exc)))
+            page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
+            page.goto(srv.url + "/")
+            page.fill("#token", TOKEN)
+            page.click("#token-form button")
+            page.wait_for_function("window.gcsState.snapshot && window.gcsState.connected",
+                                   timeout=10_000)
+            assert page.locator("#fuel .fuel-row").count() == len(srv.get("/api/fleet"))
+            before = page.evaluate("window.gcsState.snapshot.uavs.map(u => u.position.coordinates)")
+            page.wait_for_timeout(1500)
+            after = page.evaluate("window.gcsState.snapshot.uavs.map(u => u.position.coordinates)")
+            moved = [a != b for a, b in zip(before, after, strict=True)]
+            assert all(moved), (before, after)
+
+            # report a threat by clicking the map where it is (mode "Report threat")
+            page.check("input[name=mode][value=threat]")
+            spot = point_ahead_of_convoy(srv, 110.0, 20.0)
+            geo = srv.to_geo(spot.x_m, spot.y_m)
+            xy = page.evaluate(f"window.gcsMap.toScreen({geo['lat_deg']}, {geo['lon_deg']})")
+            box = page.locator("#map").bounding_box()
+            assert box is not None
+            known = {t["id"] for t in srv.get("/api/threats")}
+            page.mouse.click(box["x"] + xy["x"], box["y"] + xy["y"])
+            threat = srv.wait_for("the clicked threat", lambda: next(
+                (t for t in srv.get("/api/threats") if t["id"] not in known), None), timeout_s=5)
+            reported = srv.to_enu(threat["position"]["coordinates"])
+            assert reported.distance_xy_m(spot) < 5.0  # where it was clicked (a pixel is ~2 m)
+
+            card = page.locator(f".threat[data-threat={threat['id']}]")
+            card.filter(has_text="assigned to uav-").wait_for(timeout=20_000)
+            chosen = srv.get(f"/api/threats/{threat['id']}")["assigned_uav_id"]
+            assert f"assigned to {chosen}" in card.inner_text()
+            page.locator("#decision").filter(has_text=threat["id"]).wait_for(timeout=5_000)
+            assert page.locator("#covered").count() == 1
+            page.wait_for_timeout(500)
+            shot = tmp_path / "dashboard.png"
+            page.screenshot(path=str(shot))
+            assert shot.stat().st_size > 10_000
+            if os.environ.get("GCS_SCREENSHOT"):
+                shutil.copy(shot, os.environ["GCS_SCREENSHOT"])
+
+            # mark the inspection result from the panel
+            srv.wait_for("the UAV over the threat", lambda: srv.get(
+                f"/api/threats/{threat['id']}")["state"] == "inspecting", timeout_s=40)
+            page.locator(f".threat[data-threat={threat['id']}] button",
+                         has_text="Cleared").click()
+            srv.wait_for("the threat cleared", lambda: srv.get(
+                f"/api/threats/{threat['id']}")["state"] == "cleared", timeout_s=5)
+
+            assert not problems, problems  # no script errors, no failed loads so far
+            # an API error is shown, not swallowed: a write with a wrong token
+            page.evaluate("sessionStorage.setItem('gcs-token', 'wrong-token-000000')")
+            page.click("button[data-command=hold-convoy]")
+            page.locator("#errors .error").filter(has_text="401").wait_for(timeout=5_000)
+            assert srv.get("/api/convoy")["holding"] is False
+        finally:
+            browser.close()
+    assert hosts == {urlsplit(srv.url).netloc}  # everything from the app itself: no CDN
