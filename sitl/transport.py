@@ -149,11 +149,17 @@ class VehicleTransport:
         self._server = await self._loop.create_server(
             lambda: _TcpClient(self), self.host, self.tcp_port, reuse_address=True
         )
+        self.tcp_port = self._server.sockets[0].getsockname()[1]  # the real one if 0 was asked
         if self.udp_port is not None:
-            _, proto = await self._loop.create_datagram_endpoint(
-                lambda: _UdpSocket(self), local_addr=(self.host, self.udp_port)
-            )
+            try:
+                transport, proto = await self._loop.create_datagram_endpoint(
+                    lambda: _UdpSocket(self), local_addr=(self.host, self.udp_port)
+                )
+            except OSError:
+                self._server.close()
+                raise
             self._udp = proto
+            self.udp_port = transport.get_extra_info("sockname")[1]
 
     async def aclose(self) -> None:
         if self._udp is not None and self._udp.transport is not None:

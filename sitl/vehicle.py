@@ -116,6 +116,15 @@ class SimVehicle:
     def _channel_closed(self, channel: object) -> None:
         self._parsers.pop(channel, None)
 
+    @property
+    def tcp_port(self) -> int:
+        """The TCP port this vehicle listens on (known once started, if 0 was configured)."""
+        return self.transport.tcp_port
+
+    @property
+    def udp_port(self) -> int | None:
+        return self.transport.udp_port
+
     # -- what the telemetry needs -------------------------------------------------------------
 
     @property

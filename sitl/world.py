@@ -4,7 +4,7 @@
 
     async with World(parse_vehicles("copter:3,rover:1"), home, speedup=10,
                      tcp_base_port=20760, udp_base_port=21550) as world:
-        ...  # connect to world.vehicles[i].config.tcp_port / .udp_port
+        ...  # connect to world.vehicles[i].tcp_port / .udp_port (20760 + 10 i, 21550 + 10 i)
         world.drop_link(2); world.restore_link(2); world.set_packet_loss(1, 20, 20)
 
 Every vehicle is stepped by one loop at ``physics_rate_hz`` of *simulated* time; the simulated
@@ -64,18 +64,20 @@ class World:
         self.dt_s = 1.0 / physics_rate_hz
         self.sim_time_s = 0.0
         self.steps = 0
+        self.ticks = 0  # loop iterations (each runs the steps that are due)
         self.lag_s = 0.0
         rng = random.Random(seed)
         self.vehicles: list[SimVehicle] = []
         for spec in specs:
             config = VehicleConfig(
-                tcp_port=tcp_base_port + PORT_STRIDE * spec.instance,
-                udp_port=None if udp_base_port is None
-                else udp_base_port + PORT_STRIDE * spec.instance,
+                tcp_port=_port(tcp_base_port, spec.instance),
+                udp_port=None if udp_base_port is None else _port(udp_base_port, spec.instance),
                 host=host, position_delay_s=position_delay_s, wait_for_client=wait_for_client,
             )
             faults = LinkFaults(rng=random.Random(rng.getrandbits(32)))
             self.vehicles.append(SimVehicle(spec, spec.home(home), config, faults))
+        if any(not 1 <= v.sysid <= 254 for v in self.vehicles):
+            raise ValueError("system ids must be in 1..254 (instances 0..253)")
         self._by_sysid = {v.sysid: v for v in self.vehicles}
         if len(self._by_sysid) != len(self.vehicles):
             raise ValueError("two vehicles share a system id")
@@ -130,6 +132,7 @@ class World:
                 wall0, sim0 = loop.time(), self.sim_time_s
             for v in self.vehicles:
                 v.tick()
+            self.ticks += 1
             next_tick += tick_s
             delay = next_tick - loop.time()
             if delay < -tick_s:
@@ -194,10 +197,15 @@ class World:
         return [address_line(v) for v in self.vehicles]
 
 
+def _port(base: int, instance: int) -> int:
+    """ArduPilot's port convention; base 0 asks the OS for any free port (tests, benchmarks)."""
+    return 0 if base == 0 else base + PORT_STRIDE * instance
+
+
 def address_line(v: SimVehicle) -> str:
     """What the launcher prints for a vehicle: type, system id and MAVLink addresses."""
-    host = v.config.host
-    line = f"{v.spec.type.value} sysid {v.sysid}: tcp://{host}:{v.config.tcp_port}"
-    if v.config.udp_port is not None:
-        line += f" udp://{host}:{v.config.udp_port}"
+    host, t = v.config.host, v.transport
+    line = f"{v.spec.type.value} sysid {v.sysid}: tcp://{host}:{t.tcp_port}"
+    if t.udp_port is not None:
+        line += f" udp://{host}:{t.udp_port}"
     return line
