@@ -1,8 +1,10 @@
 """Benchmarks of the built-in simulator (``python3 -m bench.bench_sitl``).
 
 1. Capacity: how many simulated copters one process holds at 1x, with their default streams
-   (ArduCopter: heartbeat only) and with the streams a MAVSDK station asks for, while the world
-   keeps its physics at >= 50 Hz of wall-clock time (target: >= 50 copters).
+   (ArduCopter: heartbeat only), with the streams a MAVSDK station asks for, and with those
+   streams actually written to a TCP client per vehicle (the readers run in a separate
+   process), while the world keeps its physics at >= 50 Hz of wall-clock time (target: >= 50
+   copters).  The search doubles the fleet, then bisects to within ~10 %.
 2. Headless speed: how fast a 2-plane + 1-rover world (planes flying, rover driving, 1 Hz
    default streams encoded) runs without a clock, as a multiple of real time (target >= 20x).
 
@@ -16,6 +18,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import statistics
+import sys
 import time
 
 from pymavlink.dialects.v20 import ardupilotmega as mav
@@ -40,7 +43,19 @@ def _world(specs: list[VehicleSpec], speedup: float = 1.0) -> World:
                  position_delay_s=1.0, wait_for_client=False)
 
 
-async def _physics_rate_hz(n: int, streams: dict[int, float]) -> float:
+_SINK = """
+import asyncio, sys
+async def drain(port):
+    reader, _ = await asyncio.open_connection("127.0.0.1", port)
+    while await reader.read(65536):
+        pass
+async def main():
+    await asyncio.gather(*(drain(int(p)) for p in sys.argv[1:]))
+asyncio.run(main())
+"""
+
+
+async def _physics_rate_hz(n: int, streams: dict[int, float], clients: bool = False) -> float:
     """The physics rate of n flying copters at 1x, in worlds of at most 250 (MAVLink system
     ids end at 254), all in this one asyncio loop: the slowest world's rate of loop ticks
     that each ran one 20 ms step (a loop that falls behind runs several steps per tick: its
@@ -59,6 +74,15 @@ async def _physics_rate_hz(n: int, streams: dict[int, float]) -> float:
     async with contextlib.AsyncExitStack() as stack:
         for world in worlds:
             await stack.enter_async_context(world)
+        if clients:  # a reader per vehicle, in another process, so writes really happen
+            ports = [str(v.tcp_port) for w in worlds for v in w.vehicles]
+            sink = await asyncio.create_subprocess_exec(sys.executable, "-c", _SINK, *ports)
+            stack.push_async_callback(_stop, sink)
+            vehicles = [v for w in worlds for v in w.vehicles]
+            for _ in range(200):
+                if all(v.transport.tcp_clients for v in vehicles):
+                    break
+                await asyncio.sleep(0.05)
         await asyncio.sleep(0.5)
         steps0, ticks0 = [w.steps for w in worlds], [w.ticks for w in worlds]
         t0 = time.perf_counter()
@@ -71,6 +95,11 @@ async def _physics_rate_hz(n: int, streams: dict[int, float]) -> float:
         return min(rates)
 
 
+async def _stop(proc: asyncio.subprocess.Process) -> None:
+    proc.terminate()
+    await proc.wait()
+
+
 def _takeoff(alt_m: float):  # type: ignore[no-untyped-def]
     from sitl.modes import Command
 
@@ -78,16 +107,17 @@ def _takeoff(alt_m: float):  # type: ignore[no-untyped-def]
                    mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, False)
 
 
-def _median_rate(n: int, streams: dict[int, float]) -> float:
-    return statistics.median(asyncio.run(_physics_rate_hz(n, streams)) for _ in range(RUNS))
+def _median_rate(n: int, streams: dict[int, float], clients: bool) -> float:
+    runs = [asyncio.run(_physics_rate_hz(n, streams, clients)) for _ in range(RUNS)]
+    return statistics.median(runs)
 
 
-def _capacity(streams: dict[int, float], label: str) -> int:
+def _capacity(streams: dict[int, float], label: str, clients: bool = False) -> int:
     """The largest fleet (searched by doubling, then bisection) that keeps >= 50 Hz."""
     ok, n = 0, 25
     bad: int | None = None
     while bad is None or bad - ok > max(5, ok // 10):
-        rate = _median_rate(n, streams)
+        rate = _median_rate(n, streams, clients)
         print(f"  {label}: {n:4d} copters -> physics {rate:6.1f} Hz (median of {RUNS})",
               flush=True)
         if rate >= 49.5:
@@ -138,11 +168,15 @@ def main() -> None:
           f"= {copter_baseline / 50:,.0f} copters at 50 Hz")
     default_n = _capacity({}, "default streams")
     mavsdk_n = _capacity(MAVSDK_STREAMS_HZ, "MAVSDK streams")
+    client_n = _capacity(MAVSDK_STREAMS_HZ, "MAVSDK streams + TCP client each", clients=True)
+    per_copter = sum(MAVSDK_STREAMS_HZ.values()) + 1
     print(f"capacity at 1x, physics >= 50 Hz: {default_n} copters with default streams "
-          f"(target >= 50), {mavsdk_n} with MAVSDK-like streams "
-          f"(position+attitude 10 Hz, ...)")
-    print(f"  ratio to the physics-only baseline: {default_n / (copter_baseline / 50):.2f} "
-          f"(default), {mavsdk_n / (copter_baseline / 50):.2f} (MAVSDK streams)")
+          f"(target >= 50); {mavsdk_n} with MAVSDK-like streams ({per_copter:.0f} msg/s "
+          f"each, no client); {client_n} with those streams written to a TCP client each")
+    baseline_n = copter_baseline / 50
+    print(f"  ratio to the physics-only baseline: {default_n / baseline_n:.3f} (default), "
+          f"{mavsdk_n / baseline_n:.3f} (MAVSDK streams), {client_n / baseline_n:.3f} "
+          "(with clients)")
     factors = [_headless_factor(600.0) for _ in range(5)]
     kinds = [VehicleType.PLANE, VehicleType.PLANE, VehicleType.ROVER]
     base = _physics_only_steps_per_s(kinds, 1.0) / len(kinds) / 50  # x real time at 50 Hz

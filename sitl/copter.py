@@ -28,7 +28,7 @@ from sitl.modes import (
     command_point,
     distance_xy_m,
 )
-from sitl.params import INT8, INT16, ParamDef, ParamTable
+from sitl.params import INT8, INT16, INT32, ParamDef, ParamTable
 from sitl.spec import VehicleType
 
 if TYPE_CHECKING:
@@ -71,7 +71,7 @@ class CopterBehaviour(Behaviour):
             "WPNAV_SPEED": ParamDef(p.max_speed_m_s * 100), "WPNAV_ACCEL": ParamDef(250.0),
             "WPNAV_SPEED_UP": ParamDef(p.climb_m_s * 100),
             "WPNAV_SPEED_DN": ParamDef(p.descent_m_s * 100), "WPNAV_RADIUS": ParamDef(200.0),
-            "LAND_SPEED": ParamDef(p.land_speed_m_s * 100, INT16), "RTL_ALT": ParamDef(1500.0),
+            "LAND_SPEED": ParamDef(p.land_speed_m_s * 100, INT16), "RTL_ALT": ParamDef(1500, INT32),
             "GUID_TIMEOUT": ParamDef(3.0), "DISARM_DELAY": ParamDef(10, INT8),
             "BATT_CAPACITY": ParamDef(self.battery_capacity_mah),
             "FRAME_CLASS": ParamDef(1, INT8),

@@ -73,7 +73,7 @@ class PlaneBehaviour(Behaviour):
             "ROLL_LIMIT_DEG": ParamDef(p.bank_max_deg),
             "WP_LOITER_RAD": ParamDef(p.loiter_radius_m, INT16),
             "WP_RADIUS": ParamDef(90, INT16), "RTL_RADIUS": ParamDef(0, INT16),
-            "ALT_HOLD_RTL": ParamDef(10000, INT32), "TKOFF_ALT": ParamDef(50.0),
+            "ALT_HOLD_RTL": ParamDef(10000, INT32), "TKOFF_ALT": ParamDef(50, INT16),
             "TKOFF_DIST": ParamDef(200.0), "TECS_CLMB_MAX": ParamDef(p.climb_m_s),
             "TECS_SINK_MAX": ParamDef(p.sink_m_s),
             "BATT_CAPACITY": ParamDef(self.battery_capacity_mah),

@@ -187,7 +187,35 @@ def send_rc_channels(v: SimVehicle) -> None:
     v.mav.rc_channels_send(v.time_boot_ms, 16, *([1500] * 18), 255)
 
 
+def send_attitude_quaternion(v: SimVehicle) -> None:
+    s = v.state
+    yaw = math.radians(90.0 - math.degrees(s.heading_rad))
+    cr, sr = math.cos(s.roll_rad / 2), math.sin(s.roll_rad / 2)
+    cp, sp = math.cos(s.pitch_rad / 2), math.sin(s.pitch_rad / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    q = (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+         cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+    v.mav.attitude_quaternion_send(v.time_boot_ms, *q, 0.0, 0.0, 0.0)
+
+
+def send_raw_imu(v: SimVehicle) -> None:
+    v.mav.raw_imu_send(v.time_boot_ms * 1000, 0, 0, -1000, 0, 0, 0, 200, 0, 400)
+
+
+def send_scaled_imu(v: SimVehicle) -> None:
+    v.mav.scaled_imu_send(v.time_boot_ms, 0, 0, -1000, 0, 0, 0, 200, 0, 400)
+
+
+def send_scaled_pressure(v: SimVehicle) -> None:
+    pressure_hpa = 1013.25 * (1 - 2.25577e-5 * v.altitude_amsl_m) ** 5.25588
+    v.mav.scaled_pressure_send(v.time_boot_ms, pressure_hpa, 0.0, 2000)
+
+
 SENDERS: dict[int, Callable[[SimVehicle], None]] = {
+    mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: send_attitude_quaternion,
+    mav.MAVLINK_MSG_ID_RAW_IMU: send_raw_imu,
+    mav.MAVLINK_MSG_ID_SCALED_IMU: send_scaled_imu,
+    mav.MAVLINK_MSG_ID_SCALED_PRESSURE: send_scaled_pressure,
     mav.MAVLINK_MSG_ID_HEARTBEAT: send_heartbeat,
     mav.MAVLINK_MSG_ID_SYS_STATUS: send_sys_status,
     mav.MAVLINK_MSG_ID_SYSTEM_TIME: send_system_time,
@@ -207,6 +235,9 @@ SENDERS: dict[int, Callable[[SimVehicle], None]] = {
 }
 
 STREAM_GROUPS: dict[int, tuple[int, ...]] = {
+    mav.MAV_DATA_STREAM_RAW_SENSORS: (
+        mav.MAVLINK_MSG_ID_RAW_IMU, mav.MAVLINK_MSG_ID_SCALED_PRESSURE,
+    ),
     mav.MAV_DATA_STREAM_EXTENDED_STATUS: (
         mav.MAVLINK_MSG_ID_SYS_STATUS, mav.MAVLINK_MSG_ID_MISSION_CURRENT,
         mav.MAVLINK_MSG_ID_GPS_RAW_INT,

@@ -82,6 +82,7 @@ class World:
         if len(self._by_sysid) != len(self.vehicles):
             raise ValueError("two vehicles share a system id")
         self._task: asyncio.Task[None] | None = None
+        self._closing: set[asyncio.Task[None]] = set()
 
     # -- running ------------------------------------------------------------------------------
 
@@ -182,9 +183,12 @@ class World:
     def crash(self, sysid: int) -> None:
         """The vehicle's task ends: it stops being simulated and its sockets close."""
         v = self.vehicle(sysid)
+        if v.crashed:
+            return
         v.crashed = True
         task = asyncio.get_running_loop().create_task(v.aclose())
-        self._closing = task  # keep a reference until it is done
+        self._closing.add(task)  # keep a reference until it is done
+        task.add_done_callback(self._closing.discard)
 
     def fail_battery(self, sysid: int) -> None:
         """The battery reports critical (0 %, empty voltage) and the failsafe runs."""
