@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from gcs.errors import ConnectionFailed, SimulatorError
+from gcs.errors import ConnectionFailed, SimulatorError, VehicleTimeout
 from gcs.scenario import FaultKind, Scenario
 from gcs.station.clock import VehicleClock
 from gcs.station.config import config_from_scenario
@@ -37,6 +37,7 @@ log = logging.getLogger(__name__)
 
 SIM_START_TIMEOUT_S = 30.0
 CONNECT_TIMEOUT_S = 60.0
+CONNECT_ATTEMPTS = 3
 
 
 def free_port_base(count: int, stride: int = 10) -> int:
@@ -112,65 +113,129 @@ async def simulator(scenario: Scenario, backend: str, speedup: float) -> AsyncIt
 
 
 async def connect_vehicles(hub: Any, scenario: Scenario, ports: list[int]) -> dict[str, Vehicle]:
-    from gcs.vehicles.mavsdk_driver import MavsdkVehicle
-
+    """One MAVSDK vehicle per simulated vehicle, connected concurrently (each retried twice:
+    a vehicle that is already flying can be discovered before its heartbeat says what it is)."""
     frame = scenario.frame()
     ids = [(uid, VehicleKind(scenario.fleet.uav_kind)) for uid in scenario.uav_ids()]
     ids += [(rid, VehicleKind.ROVER) for rid in scenario.rover_ids()]
-    vehicles: dict[str, Any] = {}
-    for sysid, ((vid, kind), port) in enumerate(zip(ids, ports, strict=True), start=1):
+    for port in ports:
         await hub.add_connection(f"tcpout://127.0.0.1:{port}")
-        vehicles[vid] = MavsdkVehicle(hub, sysid, frame, vehicle_id=vid, kind=kind)
+    vehicles: dict[str, Any] = {}
     try:
         async with asyncio.TaskGroup() as tg:
-            for v in vehicles.values():
-                tg.create_task(v.connect(CONNECT_TIMEOUT_S))
+            for sysid, (vid, kind) in enumerate(ids, start=1):
+                tg.create_task(_connect_one(hub, frame, sysid, vid, kind, vehicles))
     except BaseExceptionGroup as eg:
         for v in vehicles.values():
             await v.aclose()
         first = eg.exceptions[0]
         raise ConnectionFailed(f"{len(eg.exceptions)} vehicles failed to connect; the first: "
                                f"{first}") from eg
-    return vehicles
+    return {vid: vehicles[vid] for vid, _ in ids}
+
+
+def _resumable_vehicle_class() -> type:
+    """Thin adapter over the MAVSDK driver for a station restarted mid-mission: a vehicle that is
+    already armed (flying, or a rover driving) is taken over without waiting for MAVSDK's
+    pre-arm health, which a fresh MAVSDK connection does not report for an armed vehicle of the
+    built-in simulator (global position stays "not ok")."""
+    from gcs.vehicles.mavsdk_driver import MavsdkVehicle
+
+    class ResumableVehicle(MavsdkVehicle):
+        async def _wait_healthy(self, link: Any, timeout_s: float) -> None:
+            with contextlib.suppress(VehicleTimeout):
+                await link.wait_until(lambda _s: True, min(5.0, max(timeout_s, 0.1)),
+                                      "waiting for the first position")
+            snap = self.latest
+            if snap is not None and snap.armed:
+                log.info("%s: already armed (%s); taking it over", self.vehicle_id, snap.mode)
+                return
+            await super()._wait_healthy(link, timeout_s)
+
+    return ResumableVehicle
+
+
+async def _connect_one(hub: Any, frame: Any, sysid: int, vid: str, kind: VehicleKind,
+                       out: dict[str, Any]) -> None:
+    vehicle_class = _resumable_vehicle_class()
+    for attempt in range(CONNECT_ATTEMPTS):
+        vehicle = vehicle_class(hub, sysid, frame, vehicle_id=vid, kind=kind)
+        try:
+            await vehicle.connect(CONNECT_TIMEOUT_S / CONNECT_ATTEMPTS)
+        except (ConnectionFailed, VehicleTimeout) as exc:
+            await vehicle.aclose()
+            if attempt == CONNECT_ATTEMPTS - 1:
+                raise
+            log.warning("%s: %s; trying again", vid, exc)
+            await asyncio.sleep(1.0)
+            continue
+        out[vid] = vehicle
+        return
+
+
+@dataclass
+class FlownRun:
+    station: Station
+    recorder: Recorder
+    clock: VehicleClock
+    console: list[str]  # lines for the simulator's console (fault switches), sent each tick
+
+
+@contextlib.asynccontextmanager
+async def flown_station(
+    scenario: Scenario, sim: Simulator, db: Path, speedup: float
+) -> AsyncIterator[FlownRun]:
+    """One station session: a MAVSDK hub and vehicles on ``sim``, the station on ``db``.
+
+    Leaving the block closes the vehicles and MAVSDK but leaves the simulator running (a
+    station can be stopped and a new one started on the same database).
+    """
+    from gcs.vehicles.mavsdk_hub import MavsdkHub
+
+    n = scenario.fleet.uav_count + scenario.convoy.rover_count
+    async with MavsdkHub(max_workers=max(16, 8 + 4 * n)) as hub:
+        vehicles = await connect_vehicles(hub, scenario, sim.tcp_ports)
+        try:
+            station, recorder, clock, console = _flown_station(scenario, vehicles, db, sim,
+                                                               speedup)
+            yield FlownRun(station, recorder, clock, console)
+            station.store.close()
+        finally:
+            for v in vehicles.values():
+                with contextlib.suppress(Exception):
+                    await v.aclose()
 
 
 async def run_flown(
     scenario: Scenario, out: Path, db: Path, mode: str, progress: TickHook | None = None,
     *, backend: str = "builtin", speedup: float = 10.0,
-    extra_hooks: tuple[TickHook, ...] = (),
+    extra_hooks: tuple[TickHook, ...] = (), console: list[str] | None = None,
 ) -> dict[str, Any]:
+    """Start the simulator, fly the whole scenario, write the report to ``out``."""
     from gcs.commands.run import all_events
     from gcs.report import RunResult, write_report
-    from gcs.vehicles.mavsdk_hub import MavsdkHub
 
-    async with simulator(scenario, backend, speedup) as sim:
-        n = scenario.fleet.uav_count + scenario.convoy.rover_count
-        async with MavsdkHub(max_workers=max(16, 8 + 4 * n)) as hub:
-            vehicles = await connect_vehicles(hub, scenario, sim.tcp_ports)
-            try:
-                station, recorder, clock = _flown_station(scenario, vehicles, db, sim, speedup)
-                station.hooks += [h for h in (progress, *extra_hooks) if h is not None]
-                wall0 = time.monotonic()
-                await _wait_for_fleet(station)
-                sim0 = clock.now_s()
-                await start_escort(station)
-                await station.run()
-                result = RunResult(
-                    snapshot=station.snapshot(), recorder=recorder, events=all_events(station),
-                    sim_duration_s=clock.now_s() - sim0,
-                    wall_duration_s=time.monotonic() - wall0, mission_mode=mode,
-                    backend=backend,
-                )
-                station.store.close()
-            finally:
-                for v in vehicles.values():
-                    with contextlib.suppress(Exception):
-                        await v.aclose()
+    async with simulator(scenario, backend, speedup) as sim, \
+            flown_station(scenario, sim, db, speedup) as run:
+        station = run.station
+        if console is not None:  # lines the caller adds while it runs go to the simulator
+            station.hooks.insert(0, _Forward(console, run.console))
+        station.hooks += [h for h in (progress, *extra_hooks) if h is not None]
+        wall0 = time.monotonic()
+        await wait_for_fleet(station)
+        sim0 = run.clock.now_s()
+        await start_escort(station)
+        await station.run()
+        result = RunResult(
+            snapshot=station.snapshot(), recorder=run.recorder, events=all_events(station),
+            sim_duration_s=run.clock.now_s() - sim0,
+            wall_duration_s=time.monotonic() - wall0, mission_mode=mode, backend=backend,
+        )
     return write_report(result, out)
 
 
 def _flown_station(scenario: Scenario, vehicles: dict[str, Vehicle], db: Path, sim: Simulator,
-                   speedup: float) -> tuple[Station, Recorder, VehicleClock]:
+                   speedup: float) -> tuple[Station, Recorder, VehicleClock, list[str]]:
     sysid = {vid: i for i, vid in enumerate([*scenario.uav_ids(), *scenario.rover_ids()], 1)}
     pending: list[str] = []
 
@@ -187,7 +252,16 @@ def _flown_station(scenario: Scenario, vehicles: dict[str, Vehicle], db: Path, s
     station = Station(mission, vehicles, MissionStore(db), clock, scenario.frame(),
                       hooks=[player, recorder], stop_when=stop_condition(scenario, player))
     station.hooks.append(_FaultWriter(sim, pending))
-    return station, recorder, clock
+    return station, recorder, clock, pending
+
+
+class _Forward:
+    def __init__(self, source: list[str], sink: list[str]) -> None:
+        self.source, self.sink = source, sink
+
+    def __call__(self, m: Mission, now_s: float) -> None:
+        self.sink.extend(self.source)
+        self.source.clear()
 
 
 class _FaultWriter:
@@ -202,7 +276,7 @@ class _FaultWriter:
             stdin.write((self.pending.pop(0) + "\n").encode())
 
 
-async def _wait_for_fleet(station: Station, timeout_s: float = 30.0) -> None:
+async def wait_for_fleet(station: Station, timeout_s: float = 30.0) -> None:
     """Let the telemetry readers see every vehicle once before the mission starts."""
     m = station.mission
     await _run_until(station, lambda: all(u.tel is not None for u in m.uavs.values())

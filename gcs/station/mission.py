@@ -51,6 +51,7 @@ from gcs.vehicles.base import Telemetry
 log = logging.getLogger(__name__)
 
 MAX_NOTE_CHARS = 500
+MAX_UPLOAD_RETRIES = 5
 InspectionOracle = Callable[[Threat], bool | None]  # the threat's true nature, or None (live)
 
 
@@ -101,6 +102,8 @@ class Mission:
         self._formed_epoch: int | None = None
         self._clamp_warned: dict[str, float] = {}
         self.start_time_s: float | None = None  # mission clock at start-escort
+        self._upload_failures = 0
+        self._upload_retry = False
         self.resuming = False  # set by gcs.station.resume until the fleet has reported
 
     # ---- plumbing ----------------------------------------------------------------------------
@@ -289,6 +292,9 @@ class Mission:
         self.convoy.update(self.time_s)
         if self.resuming:
             self._resume_progress()
+        if self._upload_retry:
+            self._upload_retry = False
+            self._upload_route()
         self._launch_progress()
         self._promote_detections()
         self._task_progress()
@@ -419,6 +425,17 @@ class Mission:
             return
         for rid in self.config.rover_ids:
             self.command(UploadMission(rid, waypoints, self.config.convoy_speed_m_s))
+
+    def on_command_failed(self, cmd: VehicleCommand, why: str) -> None:
+        """A vehicle refused or did not finish a command; a failed route upload is retried."""
+        retry = isinstance(cmd, UploadMission) and self._upload_failures < MAX_UPLOAD_RETRIES
+        self.emit(EventKind.VEHICLE_ERROR,
+                  f"{cmd.vehicle_id}: {type(cmd).__name__} failed: {why}"
+                  + ("; retrying" if retry else ""),
+                  vehicle_id=cmd.vehicle_id, command=type(cmd).__name__, retry=retry)
+        if retry:
+            self._upload_failures += 1
+            self._upload_retry = True
 
     def hold_convoy(self) -> None:
         self.convoy.holding = True

@@ -39,7 +39,7 @@ from gcs.vehicles.base import Vehicle
 log = logging.getLogger(__name__)
 
 SUBSCRIBER_BACKLOG = 1000
-COMMAND_TIMEOUT_S = 120.0  # wall seconds for one long command (take-off, mission upload)
+COMMAND_TIMEOUT_S = 60.0  # wall seconds for one long command (take-off, mission upload)
 SETPOINT_TIMEOUT_S = 2.0
 TickHook = Callable[[Mission, float], None]  # scenario player, recorder: run after each tick
 
@@ -135,6 +135,7 @@ class Station:
                     await vehicle.takeoff(cmd.altitude_m)
                 elif isinstance(cmd, UploadMission):
                     await vehicle.upload_mission(cmd.waypoints, cmd.speed_m_s)
+                    await vehicle.arm()  # a rover must be armed to drive (no-op if it is)
                     await vehicle.start_mission()
                 elif isinstance(cmd, Hold):
                     await vehicle.hold()
@@ -145,11 +146,7 @@ class Station:
                 log.debug("%s: setpoint failed: %s", vehicle.vehicle_id, exc)
                 return
             async with self._lock:
-                self.mission.emit(
-                    EventKind.VEHICLE_ERROR,
-                    f"{vehicle.vehicle_id}: {type(cmd).__name__} failed: {exc or 'timed out'}",
-                    vehicle_id=vehicle.vehicle_id, command=type(cmd).__name__,
-                )
+                self.mission.on_command_failed(cmd, str(exc) or "timed out")
                 self._commit()
 
     def _commit(self) -> None:
