@@ -191,10 +191,11 @@ class CopterBehaviour(Behaviour):
         point = command_point(v, cmd)
         if point is None:
             return DENIED
+        speed = cmd.params[0] if cmd.params[0] > 0 else self.speed_m_s
+        target = physics.GoTo(*point, speed_m_s=speed)  # ValueError before anything changes
         if v.mode != GUIDED and self.set_mode(v, GUIDED) != ACCEPTED:
             return FAILED
-        speed = cmd.params[0] if cmd.params[0] > 0 else self.speed_m_s
-        self.guided = physics.GoTo(*point, speed_m_s=speed)
+        self.guided = target
         self.guided_velocity_s = None
         self.takeoff_alt_m = None  # a new destination ends a take-off, as in ArduCopter
         return ACCEPTED

@@ -332,8 +332,10 @@ def command_point(v: SimVehicle, cmd: Command) -> tuple[float, float, float] | N
     if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
         return None
     x, y = v.origin.to_local(lat, lon)
-    if not math.isfinite(alt):
+    if math.isnan(alt):
         return x, y, v.state.alt_m
+    if not math.isfinite(alt):
+        return None
     return x, y, global_alt_to_local(v, cmd.frame, alt)
 
 

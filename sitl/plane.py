@@ -167,9 +167,10 @@ class PlaneBehaviour(Behaviour):
         radius = cmd.params[2]
         if point is None or not math.isfinite(radius):
             return FAILED
+        target = self.loiter(v, *point, radius)  # ValueError before anything changes
         if v.mode != GUIDED and self.set_mode(v, GUIDED) != ACCEPTED:
             return FAILED
-        self.guided = self.loiter(v, *point, radius)
+        self.guided = target
         return ACCEPTED
 
     def cmd_change_speed(self, v: SimVehicle, cmd: Command) -> int:

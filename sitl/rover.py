@@ -142,10 +142,12 @@ class RoverBehaviour(Behaviour):
         point = command_point(v, cmd)
         if point is None:
             return DENIED
+        speed = cmd.params[0] if cmd.params[0] > 0 else None
+        speed = min(speed, self.max_speed_m_s(v)) if speed else self.drive_speed_m_s(v)
+        target = physics.GoTo(point[0], point[1], 0.0, speed_m_s=speed)
         if v.mode != GUIDED and self.set_mode(v, GUIDED) != ACCEPTED:
             return FAILED
-        speed = cmd.params[0] if cmd.params[0] > 0 else None
-        self.goto(v, point[0], point[1], min(speed, self.max_speed_m_s(v)) if speed else None)
+        self.guided = target
         return ACCEPTED
 
     commands: ClassVar[dict[int, CommandHandler]] = {

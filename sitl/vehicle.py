@@ -179,8 +179,9 @@ class SimVehicle:
             self._due[msg_id] = self.world_now_s
 
     def set_stream_group(self, stream_id: int, rate_hz: float) -> None:
-        groups = STREAM_GROUPS if stream_id == mav.MAV_DATA_STREAM_ALL else None
-        ids = ALL_STREAMED if groups else STREAM_GROUPS.get(stream_id, ())
+        """REQUEST_DATA_STREAM: every message of that ArduPilot stream group at rate_hz."""
+        all_groups = stream_id == mav.MAV_DATA_STREAM_ALL
+        ids = ALL_STREAMED if all_groups else STREAM_GROUPS.get(stream_id, ())
         for msg_id in ids:
             self.set_interval(msg_id, 1.0 / rate_hz if rate_hz > 0 else None)
 
@@ -262,10 +263,17 @@ class SimVehicle:
 
     def _on_command(self, msg: mav.MAVLink_message, cmd: Command) -> None:
         common = COMMON_COMMANDS.get(cmd.command)
-        if common is not None:
-            result = common(self, cmd)
-        else:
-            result = self.behaviour.handle_command(self, cmd)
+        try:
+            if common is not None:
+                result = common(self, cmd)
+            else:
+                result = self.behaviour.handle_command(self, cmd)
+        except ValueError as exc:  # a target the physics refuses (e.g. an infinite altitude)
+            log.debug("sysid %d: command %d refused: %s", self.sysid, cmd.command, exc)
+            result = mav.MAV_RESULT_DENIED
+        except Exception:
+            log.exception("sysid %d: command %d failed", self.sysid, cmd.command)
+            result = mav.MAV_RESULT_FAILED
         self.mav.command_ack_send(cmd.command, result, 0, 0, msg.get_srcSystem(),
                                   msg.get_srcComponent())
         actions, self.after_ack = self.after_ack, []

@@ -121,6 +121,8 @@ async def test_unknown_commands_are_unsupported_and_odd_values_are_refused() -> 
             assert await c.command_int(1, mav.MAV_CMD_DO_REPOSITION,
                                        mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, [-1, 1, 0, 0],
                                        lat, lon, 10.0) == mav.MAV_RESULT_DENIED
+        assert await c.command(1, mav.MAV_CMD_DO_REPOSITION, -1, 1, 0, 0, -35.36, 149.16,
+                               math.inf) == mav.MAV_RESULT_DENIED  # acked, nothing changed
         assert await c.command(1, mav.MAV_CMD_DO_CHANGE_SPEED, 1, math.inf) == \
             mav.MAV_RESULT_FAILED
         c.send(c.mav.mission_count_encode(1, 1, 60000, 0))
