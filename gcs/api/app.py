@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import logging
 from collections.abc import AsyncIterator, Callable
 from contextlib import AbstractAsyncContextManager
@@ -66,6 +67,7 @@ def create_app(
                 station, view, max_age_s=0.5 / settings.stream_rate_hz)
             app.state.station_error = None
             app.state.facade = station
+            gc.freeze()  # what exists now lives as long as the server: keep it out of GC passes
             async with asyncio.TaskGroup() as tg:
                 task = tg.create_task(_supervise(app, runtime), name="station")
                 try:

@@ -76,9 +76,13 @@ class TickMonitor:
     def reset(self) -> None:
         self.intervals_s.clear()
 
-    def stats(self) -> dict[str, float | int]:
-        """Tick count, rate and jitter (|interval - period|, ms) over the kept intervals."""
+    def stats(self, window_s: float | None = None) -> dict[str, float | int]:
+        """Tick count, rate and jitter (|interval - period|, ms) over the kept intervals (or
+        the last ``window_s`` of wall time)."""
         xs = list(self.intervals_s)
+        if window_s is not None:
+            keep = max(2, int(window_s / self.expected_period_s))
+            xs = xs[-keep:]
         if len(xs) < 2:
             return {"ticks": self.ticks, "samples": len(xs)}
         dev = sorted(abs(x - self.expected_period_s) * 1000.0 for x in xs)

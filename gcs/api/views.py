@@ -7,12 +7,14 @@ subscriber).  :class:`GeoView` converts all points of a snapshot in one vectoris
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 import pymap3d
+from starlette.responses import Response
 
 from gcs.geo import EnuPoint, GeoPoint, LocalFrame, heading_rad_to_compass_deg
 from gcs.station.state import (
@@ -27,6 +29,17 @@ from gcs.station.state import (
 )
 
 Coords = list[float]
+RESOLVED_IN_SNAPSHOT = 20  # a snapshot carries every open threat and this many resolved ones
+
+
+class JsonBody(Response):
+    """A JSON answer already shaped like its ``*Public`` model (routes still declare the model
+    for the OpenAPI schema; the tests validate answers against it), serialised once, compactly."""
+
+    media_type = "application/json"
+
+    def render(self, content: Any) -> bytes:
+        return json.dumps(content, separators=(",", ":"), allow_nan=False).encode()
 
 
 class GeoView:
@@ -126,9 +139,10 @@ class SnapshotView:
 
     def snapshot(self, s: MissionSnapshot) -> dict[str, Any]:
         cv = s.convoy
+        threats = snapshot_threats(s.threats)
         pts: list[EnuPoint] = [u.position for u in s.uavs]
         pts += [cv.position, *cv.route, *cv.original_route]
-        pts += [t.position for t in s.threats]
+        pts += [t.position for t in threats]
         pts += [slot.reference for slot in s.protection.slots]
         cs = self.geo.coords(pts)
         n_u, n_r, n_o = len(s.uavs), len(cv.route), len(cv.original_route)
@@ -136,16 +150,24 @@ class SnapshotView:
         convoy_c, i = cs[i], i + 1
         route_c, i = cs[i:i + n_r], i + n_r
         orig_c, i = cs[i:i + n_o], i + n_o
-        threat_c, i = cs[i:i + len(s.threats)], i + len(s.threats)
+        threat_c, i = cs[i:i + len(threats)], i + len(threats)
         slot_c = cs[i:]
         return {
             "time_s": s.time_s, "phase": s.phase.value, "replans": s.replans,
             "uavs": [uav_view(u, c) for u, c in zip(s.uavs, cs[:n_u], strict=True)],
             "convoy": convoy_view(cv, convoy_c, route_c, orig_c),
-            "threats": [threat_view(t, c) for t, c in zip(s.threats, threat_c, strict=True)],
+            "threats": [threat_view(t, c) for t, c in zip(threats, threat_c, strict=True)],
             "protection": protection_view(s.protection, slot_c),
             "last_decision": decision_view(s.last_decision) if s.last_decision else None,
         }
+
+
+def snapshot_threats(threats: Sequence[Threat]) -> list[Threat]:
+    """Every open threat and the most recently updated resolved ones (bounded payload)."""
+    resolved = sorted((t for t in threats if not t.state.is_open),
+                      key=lambda t: t.updated_at_s)[-RESOLVED_IN_SNAPSHOT:]
+    keep = {t.threat_id for t in resolved}
+    return [t for t in threats if t.state.is_open or t.threat_id in keep]
 
 
 def convoy_view(cv: ConvoyState, c: Coords, route: list[Coords], orig: list[Coords]

@@ -9,6 +9,7 @@ option is also a setting (``GCS_*`` environment variables, or a TOML file given 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import errno
 import socket
 import sys
@@ -83,9 +84,7 @@ def run_serve(args: argparse.Namespace) -> int:
     config = uvicorn.Config(app, host=settings.host, port=settings.port, lifespan="on",
                             access_log=args.access_log, log_level="warning", ws="websockets-sansio",
                             timeout_graceful_shutdown=3)
-    try:
+    with contextlib.suppress(KeyboardInterrupt):  # uvicorn re-raises Ctrl-C after shutdown
         uvicorn.Server(config).run()
-    except KeyboardInterrupt:  # uvicorn re-raises Ctrl-C after its graceful shutdown
-        pass
     print("gcs serve: stopped (station and vehicles closed)")
     return 0

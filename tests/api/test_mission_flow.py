@@ -170,3 +170,27 @@ def test_ctrl_c_stops_the_server_cleanly(tmp_path: Path) -> None:
     assert "Traceback" not in out
     assert "gcs serve: stopped (station and vehicles closed)" in out
     assert "operator token: the one in GCS_API_TOKEN" in out
+
+
+def test_every_answer_matches_its_public_model(server: Server) -> None:
+    from pydantic import TypeAdapter
+
+    from gcs.api import schemas as s
+
+    assert server.get("/api/decisions")  # the tests above left decisions, threats, events
+    cases = {
+        "/api/snapshot": s.SnapshotPublic, "/api/fleet": list[s.UavPublic],
+        "/api/fleet/uav-1": s.UavPublic, "/api/convoy": s.ConvoyPublic,
+        "/api/convoy/route": s.RoutePublic, "/api/threats": list[s.ThreatPublic],
+        "/api/threats/T1": s.ThreatPublic, "/api/decisions": list[s.DecisionPublic],
+        "/api/events": list[s.EventPublic], "/api/protection": s.ProtectionPublic,
+        "/api/mission": s.MissionPublic, "/api/health": s.HealthPublic,
+    }
+    for path, model in cases.items():
+        body = server.get(path)
+        TypeAdapter(model).validate_python(body, strict=False)
+        if isinstance(body, dict):  # no key the model does not declare
+            fields = TypeAdapter(model).json_schema()["properties"]
+            assert set(body) <= set(fields), (path, set(body) - set(fields))
+    threats = server.get("/api/threats", params={"limit": 1, "offset": 1})
+    assert [t["id"] for t in threats] == ["T2"]

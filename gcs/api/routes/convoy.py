@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated
 
 from fastapi import APIRouter, Path
 
 from gcs.api.deps import FacadeDep, ReadAuth, ViewDep, WriteAuth
 from gcs.api.schemas import ConvoyPublic, PositionCreate, RoutePublic, WaypointCreate
-from gcs.api.views import convoy_view, route_view
+from gcs.api.views import JsonBody, convoy_view, route_view
 
 router = APIRouter(prefix="/api/convoy", tags=["convoy"])
 Index = Annotated[int, Path(ge=0, le=10_000, description="0-based waypoint index")]
@@ -16,41 +16,41 @@ Index = Annotated[int, Path(ge=0, le=10_000, description="0-based waypoint index
 
 @router.get("", response_model=ConvoyPublic, dependencies=[ReadAuth],
             summary="The convoy: position, speed, route with progress")
-async def get_convoy(facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
+async def get_convoy(facade: FacadeDep, view: ViewDep) -> JsonBody:
     cv = facade.snapshot().convoy
     cs = view.geo.coords([cv.position, *cv.route, *cv.original_route])
     n = len(cv.route)
-    return convoy_view(cv, cs[0], cs[1:1 + n], cs[1 + n:])
+    return JsonBody(convoy_view(cv, cs[0], cs[1:1 + n], cs[1 + n:]))
 
 
 @router.get("/route", response_model=RoutePublic, dependencies=[ReadAuth],
             summary="The operator's route, and the route driven now (after re-plans)")
-async def get_route(facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
+async def get_route(facade: FacadeDep, view: ViewDep) -> JsonBody:
     convoy = facade.snapshot().convoy
-    return route_view(view.geo, convoy.original_route, convoy.route)
+    return JsonBody(route_view(view.geo, convoy.original_route, convoy.route))
 
 
 @router.post("/route/waypoints", response_model=RoutePublic, status_code=201,
              dependencies=[WriteAuth], summary="Append a waypoint, or insert it before `index`")
-async def add_waypoint(body: WaypointCreate, facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
+async def add_waypoint(body: WaypointCreate, facade: FacadeDep, view: ViewDep) -> JsonBody:
     point = view.geo.to_enu(body.lat_deg, body.lon_deg)
     if body.index is None:
         route = await facade.append_waypoint(point)
     else:
         route = await facade.insert_waypoint(body.index, point)
-    return route_view(view.geo, route, facade.snapshot().convoy.route)
+    return JsonBody(route_view(view.geo, route, facade.snapshot().convoy.route), status_code=201)
 
 
 @router.put("/route/waypoints/{index}", response_model=RoutePublic, dependencies=[WriteAuth],
             summary="Move waypoint `index`")
 async def replace_waypoint(index: Index, body: PositionCreate, facade: FacadeDep,
-                           view: ViewDep) -> dict[str, Any]:
+                           view: ViewDep) -> JsonBody:
     route = await facade.replace_waypoint(index, view.geo.to_enu(body.lat_deg, body.lon_deg))
-    return route_view(view.geo, route, facade.snapshot().convoy.route)
+    return JsonBody(route_view(view.geo, route, facade.snapshot().convoy.route))
 
 
 @router.delete("/route/waypoints/{index}", response_model=RoutePublic,
                dependencies=[WriteAuth], summary="Remove waypoint `index`")
-async def remove_waypoint(index: Index, facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
+async def remove_waypoint(index: Index, facade: FacadeDep, view: ViewDep) -> JsonBody:
     route = await facade.remove_waypoint(index)
-    return route_view(view.geo, route, facade.snapshot().convoy.route)
+    return JsonBody(route_view(view.geo, route, facade.snapshot().convoy.route))

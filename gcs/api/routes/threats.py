@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Header, Path, Query, Response
+from fastapi import APIRouter, Header, Path, Query
 
 from gcs.api.deps import FacadeDep, ReadAuth, ViewDep, WriteAuth
 from gcs.api.errors import Conflict, NotFound
 from gcs.api.schemas import InspectionCreate, ThreatCreate, ThreatPublic
-from gcs.api.views import threat_view
+from gcs.api.views import JsonBody, threat_view
 from gcs.errors import InputError
 from gcs.station.facade import MissionFacade
 from gcs.station.state import Threat, ThreatState
@@ -34,25 +34,28 @@ def _one(t: Threat, view: ViewDep) -> dict[str, Any]:
 
 
 @router.get("", response_model=list[ThreatPublic], dependencies=[ReadAuth],
-            summary="Threats with their state (filter by state)")
+            summary="Threats with their state, oldest first (filter by state; paged)")
 async def list_threats(facade: FacadeDep, view: ViewDep,
-                 state: Annotated[ThreatState | None, Query()] = None) -> list[dict[str, Any]]:
+                       state: Annotated[ThreatState | None, Query()] = None,
+                       offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
+                       limit: Annotated[int, Query(ge=1, le=1000)] = 100) -> JsonBody:
     threats = [t for t in facade.snapshot().threats if state is None or t.state == state]
+    threats = threats[offset:offset + limit]
     coords = view.geo.coords([t.position for t in threats])
-    return [threat_view(t, c) for t, c in zip(threats, coords, strict=True)]
+    return JsonBody([threat_view(t, c) for t, c in zip(threats, coords, strict=True)])
 
 
 @router.get("/{threat_id}", response_model=ThreatPublic, dependencies=[ReadAuth],
             summary="One threat")
-async def get_threat(threat_id: ThreatId, facade: FacadeDep, view: ViewDep) -> dict[str, Any]:
-    return _one(_known(facade, threat_id), view)
+async def get_threat(threat_id: ThreatId, facade: FacadeDep, view: ViewDep) -> JsonBody:
+    return JsonBody(_one(_known(facade, threat_id), view))
 
 
 @router.post("", response_model=ThreatPublic, status_code=201, dependencies=[WriteAuth],
              summary="Report a threat (persisted before the answer; idempotent with a key)")
 async def report_threat(body: ThreatCreate, facade: FacadeDep, view: ViewDep,
-                        response: Response, idempotency_key: IdempotencyKey = None
-                        ) -> dict[str, Any]:
+                        idempotency_key: IdempotencyKey = None
+                        ) -> JsonBody:
     point = view.geo.to_enu(body.lat_deg, body.lon_deg)
     if idempotency_key is not None:
         for t in facade.snapshot().threats:
@@ -62,21 +65,21 @@ async def report_threat(body: ThreatCreate, facade: FacadeDep, view: ViewDep,
                 raise Conflict(f"Idempotency-Key {idempotency_key!r} was used for a different "
                                f"report (threat {t.threat_id}); use a new key for a new report")
     threat = await facade.report_threat(point, body.note, idempotency_key)
-    response.headers["Location"] = f"/api/threats/{threat.threat_id}"
-    return _one(threat, view)
+    return JsonBody(_one(threat, view), status_code=201,
+                    headers={"Location": f"/api/threats/{threat.threat_id}"})
 
 
 @router.post("/{threat_id}/inspection", response_model=ThreatPublic, dependencies=[WriteAuth],
              summary="What the inspection found: cleared, or persistent (re-plan around it)")
 async def report_inspection(threat_id: ThreatId, body: InspectionCreate, facade: FacadeDep,
-                            view: ViewDep) -> dict[str, Any]:
+                            view: ViewDep) -> JsonBody:
     _known(facade, threat_id)
-    return _one(await facade.report_inspection(threat_id, body.persistent), view)
+    return JsonBody(_one(await facade.report_inspection(threat_id, body.persistent), view))
 
 
 @router.delete("/{threat_id}", response_model=ThreatPublic, dependencies=[WriteAuth],
                summary="Withdraw a report (a UAV flying to it returns to the convoy)")
 async def withdraw_threat(threat_id: ThreatId, facade: FacadeDep, view: ViewDep
-                          ) -> dict[str, Any]:
+                          ) -> JsonBody:
     _known(facade, threat_id)
-    return _one(await facade.withdraw_threat(threat_id), view)
+    return JsonBody(_one(await facade.withdraw_threat(threat_id), view))
