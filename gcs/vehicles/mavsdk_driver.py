@@ -31,7 +31,7 @@ from gcs.vehicles.ardupilot import FirmwareStrategy, strategy_for
 from gcs.vehicles.base import Setpoint, Telemetry, VehicleKind
 from gcs.vehicles.mavsdk_hub import MavsdkHub
 from gcs.vehicles.mavsdk_link import MavsdkLink
-from gcs.vehicles.mavsdk_telemetry import TelemetryCache
+from gcs.vehicles.mavsdk_telemetry import UNKNOWN_MODE, TelemetryCache
 
 logger = logging.getLogger(__name__)
 
@@ -44,6 +44,9 @@ MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAVLINK_MSG_ID_MISSION_CURRENT = 42
 SLOW_RATE_HZ = 1.0
 HEALTH_POLL_S = 0.25
+IDENTIFY_TIMEOUT_S = 3.0  # heartbeats come at 1 Hz
+IDENTIFY_POLL_S = 0.05
+UNIDENTIFIED_AUTOPILOTS = frozenset({Autopilot.UNKNOWN, Autopilot.GENERIC})
 
 __all__ = ["MavsdkHub", "MavsdkVehicle"]
 
@@ -117,6 +120,7 @@ class MavsdkVehicle:
         deadline = loop.time() + timeout_s
         system = await self._hub.wait_for_system(self._system_id, timeout_s)
         raw = MavsdkHub.raw_system(system)
+        await self._wait_identified(raw, min(IDENTIFY_TIMEOUT_S, max(0.0, deadline - loop.time())))
         if raw.autopilot_type() != Autopilot.ARDUPILOT:
             raise ConnectionFailed(
                 f"system {self._system_id} runs {raw.autopilot_type().name}, not ArduPilot; "
@@ -137,11 +141,20 @@ class MavsdkVehicle:
                                        self._on_link_regained)
         await self._request_rates(link)
         await self._wait_healthy(link, max(0.0, deadline - loop.time()))
-        if self.latest is None:
-            await link.wait_until(lambda _s: True, max(1.0, deadline - loop.time()),
-                                  "waiting for the first position")
+        # Connected means `latest` is whole: a position and a heartbeat (mode, armed) in it.
+        await link.wait_until(lambda s: s.mode != UNKNOWN_MODE, max(1.0, deadline - loop.time()),
+                              "waiting for the first position and heartbeat")
         link.ned_origin = await self._local_ned_origin(link)
         logger.info("%s: connected and healthy (%s)", self.vehicle_id, kind.value)
+
+    @staticmethod
+    async def _wait_identified(raw: Any, timeout_s: float) -> None:
+        """A vehicle that is already streaming can be discovered from a message other than its
+        heartbeat; MAVSDK knows its autopilot and type only after the first heartbeat."""
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + timeout_s
+        while raw.autopilot_type() in UNIDENTIFIED_AUTOPILOTS and loop.time() < deadline:
+            await asyncio.sleep(IDENTIFY_POLL_S)
 
     def _on_link_regained(self) -> None:
         """A vehicle that comes back may have rebooted (rates reset): ask for them again."""
@@ -177,6 +190,11 @@ class MavsdkVehicle:
         deadline = loop.time() + timeout_s
         missing = ["global position", "home position", "armable"]
         while True:
+            if self._cache is not None and self._cache.armed:
+                # Taken over armed (a station restarted mid-mission): pre-arm health no longer
+                # applies, and MAVSDK may not report it for an armed vehicle.
+                logger.info("%s: already armed; taking it over", self.vehicle_id)
+                return
             health = await link.call("reading health", tel.health)
             missing = [name for name, ok in (
                 ("global position", health.is_global_position_ok),

@@ -32,6 +32,7 @@ logger = logging.getLogger(__name__)
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 LANDED_IN_AIR_STATES = frozenset({2, 3, 4})  # IN_AIR, TAKEOFF, LANDING
 STATUS_TEXT_KEEP_S = 5.0
+UNKNOWN_MODE = "UNKNOWN"  # before the first heartbeat
 WH_PER_HJ = 100.0 / 3600.0  # BATTERY_STATUS.energy_consumed is in hectojoules
 
 
@@ -190,7 +191,7 @@ class TelemetryCache:
             heading_rad = math.atan2(velocity[1], velocity[0])
         else:
             heading_rad = self.latest.heading_rad if self.latest is not None else 0.0
-        mode = self._mode_name(self.custom_mode) if self.custom_mode is not None else "UNKNOWN"
+        mode = self._mode_name(self.custom_mode) if self.custom_mode is not None else UNKNOWN_MODE
         return Telemetry(
             vehicle_id=self._vehicle_id,
             kind=self._kind,

@@ -32,22 +32,24 @@ _ports = itertools.count(34000, 100)
 
 
 @contextlib.asynccontextmanager
+async def sim_world(vehicles: str, *, speedup: float = 1.0, position_delay_s: float = 0.5):
+    base = next(_ports)
+    specs = spec_module.parse_vehicles(vehicles)
+    async with world_module.World(specs, HOME, speedup=speedup, tcp_base_port=base,
+                                  udp_base_port=None, position_delay_s=position_delay_s) as world:
+        yield world
+
+
+@contextlib.asynccontextmanager
 async def sim_fleet(
     vehicles: str, *, speedup: float = 1.0, position_delay_s: float = 0.5,
     timeout_s: float = 20.0, from_address_lines: bool = False,
 ) -> AsyncIterator[tuple[object, Fleet]]:
     """A world and a fleet connected to it: by discovery, or from the launcher's address lines."""
-    base = next(_ports)
-    specs = spec_module.parse_vehicles(vehicles)
-    async with world_module.World(specs, HOME, speedup=speedup, tcp_base_port=base,
-                                  udp_base_port=None, position_delay_s=position_delay_s) as world:
-        if from_address_lines:
-            announced = [parse_address_line(line) for line in world.address_lines()]
-            urls = [a.url for a in announced]
-            system_ids: list[int] | None = [a.system_id for a in announced]
-        else:
-            urls = [f"tcp://127.0.0.1:{base + 10 * s.instance}" for s in specs]
-            system_ids = None
+    async with sim_world(vehicles, speedup=speedup, position_delay_s=position_delay_s) as world:
+        announced = [parse_address_line(line) for line in world.address_lines()]
+        urls = [a.url for a in announced]
+        system_ids = [a.system_id for a in announced] if from_address_lines else None
         async with open_fleet(urls, FRAME, timeout_s=timeout_s, system_ids=system_ids) as fleet:
             yield world, fleet
 
@@ -207,3 +209,20 @@ async def test_link_loss_is_seen_about_3_s_after_the_last_heartbeat_and_recovers
         await until(copter, lambda s: s.link_ok, 4.0)
         await copter.arm()  # commands work again
         assert (await until(copter, lambda s: s.armed, 3.0)).armed
+
+
+async def test_a_new_station_takes_over_a_vehicle_that_is_already_flying() -> None:
+    async with sim_world("copter:1", speedup=3.0) as world:
+        url = parse_address_line(world.address_lines()[0]).url
+        async with open_fleet([url], FRAME, timeout_s=20) as fleet:
+            await fleet.vehicles[0].arm()
+            await fleet.vehicles[0].takeoff(8.0)
+        started = time.monotonic()  # a restarted station: new hub, new connection
+        async with open_fleet([url], FRAME, timeout_s=20) as fleet:
+            copter = fleet.vehicles[0]
+            assert time.monotonic() - started < 10.0
+            assert copter.latest.armed and copter.latest.in_air
+            await copter.follow(PositionVelocitySetpoint(EnuPoint(5.0, 5.0, 8.0)))
+            near = await until(copter, lambda s: s.position.distance_xy_m(EnuPoint(5, 5)) < 1.5,
+                               10.0)
+            assert near.mode == "GUIDED"
