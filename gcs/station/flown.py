@@ -140,12 +140,14 @@ def _resumable_vehicle_class() -> type:
     pre-arm health, which a fresh MAVSDK connection does not report for an armed vehicle of the
     built-in simulator (global position stays "not ok")."""
     from gcs.vehicles.mavsdk_driver import MavsdkVehicle
+    from gcs.vehicles.mavsdk_telemetry import UNKNOWN_MODE
 
     class ResumableVehicle(MavsdkVehicle):
         async def _wait_healthy(self, link: Any, timeout_s: float) -> None:
             with contextlib.suppress(VehicleTimeout):
-                await link.wait_until(lambda _s: True, min(5.0, max(timeout_s, 0.1)),
-                                      "waiting for the first position")
+                await link.wait_until(lambda snap: snap.mode != UNKNOWN_MODE,
+                                      min(5.0, max(timeout_s, 0.1)),
+                                      "waiting for the first heartbeat and position")
             snap = self.latest
             if snap is not None and snap.armed:
                 log.info("%s: already armed (%s); taking it over", self.vehicle_id, snap.mode)

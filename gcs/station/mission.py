@@ -25,9 +25,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from gcs.errors import InputError, PlanningError
 from gcs.geo import EnuPoint
-from gcs.station import guidance, safety
+from gcs.station import guidance, operator, safety
 from gcs.station.actions import Hold, Launch, ReturnToLaunch, UploadMission, VehicleCommand
 from gcs.station.config import MissionConfig
 from gcs.station.convoy import ConvoyTracker
@@ -50,7 +49,6 @@ from gcs.vehicles.base import Telemetry
 
 log = logging.getLogger(__name__)
 
-MAX_NOTE_CHARS = 500
 MAX_UPLOAD_RETRIES = 5
 InspectionOracle = Callable[[Threat], bool | None]  # the threat's true nature, or None (live)
 
@@ -160,129 +158,24 @@ class Mission:
         elif tel.vehicle_id in self.convoy.rover_ids:
             self.convoy.on_telemetry(tel)
 
-    # ---- inputs: operator ------------------------------------------------------------------
+    # ---- inputs: operator (gcs.station.operator) -------------------------------------------
 
-    def report_threat(
-        self,
-        position: EnuPoint,
-        note: str | None = None,
-        idempotency_key: str | None = None,
-        source: str = "operator",
-    ) -> Threat:
-        if not (math.isfinite(position.x_m) and math.isfinite(position.y_m)):
-            raise InputError("a threat's position must be finite numbers of metres")
-        ground = EnuPoint(position.x_m, position.y_m, 0.0)
-        if not self.config.geofence.contains(ground):
-            raise InputError(
-                f"the threat at ({position.x_m:.0f} m, {position.y_m:.0f} m) is outside the "
-                "geofence; report threats inside the operating area"
-            )
-        if note is not None and len(note) > MAX_NOTE_CHARS:
-            raise InputError(f"a threat's note is limited to {MAX_NOTE_CHARS} characters")
-        self._threat_counter += 1
-        tid = f"T{self._threat_counter}"
-        threat = Threat(tid, ground, ThreatState.REPORTED, source, self.time_s, self.time_s,
-                        note=note, idempotency_key=idempotency_key)
-        self.threats[tid] = threat
-        self._out.threats.append(threat)
-        self.emit(EventKind.THREAT_REPORTED,
-                  f"threat {tid} reported by {source} at ({ground.x_m:.0f}, {ground.y_m:.0f}) m",
-                  threat_id=tid, x_m=ground.x_m, y_m=ground.y_m, source=source)
-        self._dispatch_pending = True
-        self._save_meta()
-        return threat
-
-    def _open_threat(self, threat_id: str) -> Threat:
-        threat = self.threats.get(threat_id)
-        if threat is None:
-            raise InputError(f"there is no threat {threat_id!r}")
-        if not threat.state.is_open:
-            raise InputError(f"threat {threat_id} is already {threat.state.value}")
-        return threat
+    def report_threat(self, position: EnuPoint, note: str | None = None,
+                      idempotency_key: str | None = None, source: str = "operator") -> Threat:
+        return operator.report_threat(self, position, note, idempotency_key, source)
 
     def report_inspection(self, threat_id: str, persistent: bool) -> Threat:
-        threat = self._open_threat(threat_id)
-        self.emit(EventKind.OPERATOR_INPUT,
-                  f"operator: threat {threat_id} is {'persistent' if persistent else 'clear'}",
-                  threat_id=threat_id, persistent=persistent)
-        return self._apply_verdict(threat, persistent)
+        return operator.report_inspection(self, threat_id, persistent)
 
     def withdraw_threat(self, threat_id: str) -> Threat:
-        threat = self._open_threat(threat_id)
-        self._release_uav_of(threat, UavRole.RETURNING, "its threat was withdrawn")
-        threat = self._set_threat(threat, state=ThreatState.WITHDRAWN, assigned_uav_id=None)
-        self.emit(EventKind.THREAT_WITHDRAWN, f"threat {threat_id} withdrawn by the operator",
-                  threat_id=threat_id)
-        self._dispatch_pending = True
-        return threat
+        return operator.withdraw_threat(self, threat_id)
 
-    def edit_route(
-        self, op: str, index: int | None, position: EnuPoint | None
-    ) -> tuple[EnuPoint, ...]:
-        route = list(self.convoy.original_route)
-        if position is not None:
-            if not (math.isfinite(position.x_m) and math.isfinite(position.y_m)):
-                raise InputError("a waypoint must be finite numbers of metres")
-            position = EnuPoint(position.x_m, position.y_m, 0.0)
-            if not self.config.geofence.contains(position):
-                raise InputError(
-                    f"waypoint ({position.x_m:.0f} m, {position.y_m:.0f} m) is outside the "
-                    "geofence"
-                )
-        n = len(route)
-        if op == "append":
-            assert position is not None
-            route.append(position)
-        elif op in ("insert", "replace", "remove"):
-            hi = n if op == "insert" else n - 1
-            if index is None or not 0 <= index <= hi:
-                raise InputError(f"waypoint index {index} is not in 0..{hi}")
-            if op == "insert":
-                assert position is not None
-                route.insert(index, position)
-            elif op == "replace":
-                assert position is not None
-                route[index] = position
-            else:
-                if n <= 2:
-                    raise PlanningError("a route needs at least two waypoints; add one first")
-                route.pop(index)
-        else:
-            raise InputError(f"unknown route edit {op!r}")
-        new_route = self.convoy.set_operator_route(tuple(route), self.time_s)
-        self.emit(EventKind.ROUTE_EDITED, f"route edited ({op}); {len(route)} waypoints",
-                  op=op, index=index, route=[[p.x_m, p.y_m] for p in route])
-        self._replan(reason=f"operator route edit ({op})", count=False)
-        self._save_meta()
-        return new_route
+    def edit_route(self, op: str, index: int | None, position: EnuPoint | None
+                   ) -> tuple[EnuPoint, ...]:
+        return operator.edit_route(self, op, index, position)
 
     def operator_command(self, kind: CommandKind) -> None:
-        if kind == CommandKind.START_ESCORT and self.phase != MissionPhase.IDLE:
-            raise InputError(f"the escort has already started (phase {self.phase.value})")
-        if kind == CommandKind.HOLD_CONVOY and self.convoy.holding:
-            raise InputError("the convoy is already holding")
-        if kind == CommandKind.RESUME_CONVOY and not self.convoy.holding:
-            raise InputError("the convoy is not holding")
-        self.emit(EventKind.OPERATOR_INPUT, f"operator: {kind.value}", command=kind.value)
-        if kind == CommandKind.START_ESCORT:
-            self.start_time_s = self.time_s
-            self._set_phase(MissionPhase.LAUNCHING)
-            for uav in self.uavs.values():
-                if uav.role == UavRole.STANDBY:
-                    self._set_role(uav, UavRole.LAUNCHING, "start-escort")
-                    self.command(Launch(uav.uav_id, uav.layer_alt_m))
-        elif kind == CommandKind.HOLD_CONVOY:
-            self.hold_convoy()
-        elif kind == CommandKind.RESUME_CONVOY:
-            self.convoy.holding = False
-            self._upload_route()
-            self._set_phase(MissionPhase.ESCORTING)
-        elif kind == CommandKind.RETURN_ALL:
-            for uav in self.uavs.values():
-                if uav.role not in (UavRole.STANDBY, UavRole.LOST):
-                    self._send_home(uav, "operator's return-all")
-            self._set_phase(MissionPhase.RETURNING)
-        self._save_meta()
+        operator.operator_command(self, kind)
 
     # ---- the clock -------------------------------------------------------------------------
 
