@@ -106,6 +106,13 @@ class MavsdkHub:
         """The ctypes ``mavsdk.System`` behind an asyncio System (plugins are built on it)."""
         return system._system
 
+    def system(self, system_id: int) -> mavsdk_aio.System:
+        """The discovered asyncio System (for MAVSDK plugins the driver does not wrap)."""
+        try:
+            return self._systems[system_id]
+        except KeyError:
+            raise ConnectionFailed(f"system {system_id} has not been discovered") from None
+
     async def autopilot_ids(self) -> set[int]:
         """System ids of every autopilot discovered so far."""
         await self._refresh()

@@ -1,14 +1,13 @@
 """The MAVSDK driver against the built-in simulator over real sockets (TCP on 127.0.0.1).
 
-Each test starts its own simulated world on ports of its own (34000 and up, away from the
-simulator's own tests) and connects to it through one MAVSDK hub.
+Each test starts its own simulated world on ports the OS chooses (``tcp_base_port=0``; the
+addresses come from the world's address lines) and connects to it through one MAVSDK hub.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
-import itertools
 import math
 import statistics
 import time
@@ -28,14 +27,12 @@ pytestmark = [pytest.mark.e2e, pytest.mark.timeout(120)]
 
 HOME = spec_module.DEFAULT_HOME
 FRAME = LocalFrame(GeoPoint(HOME.lat_deg, HOME.lon_deg, HOME.alt_m))
-_ports = itertools.count(34000, 100)
 
 
 @contextlib.asynccontextmanager
 async def sim_world(vehicles: str, *, speedup: float = 1.0, position_delay_s: float = 0.5):
-    base = next(_ports)
     specs = spec_module.parse_vehicles(vehicles)
-    async with world_module.World(specs, HOME, speedup=speedup, tcp_base_port=base,
+    async with world_module.World(specs, HOME, speedup=speedup, tcp_base_port=0,
                                   udp_base_port=None, position_delay_s=position_delay_s) as world:
         yield world
 
