@@ -12,6 +12,9 @@ the station's own control-loop rate and jitter over the same window
 measured in the same run; ratios are p99 against it.  Bounded: every run has a fixed request
 count, each request a 5 s timeout, the whole benchmark a few minutes at most.
 Target: p99 < 25 ms at 200 requests per second.
+
+``python3 -m bench.bench_api [builtin|fast]``: the station on the built-in MAVLink simulator
+through MAVSDK (default, the flown path) or on in-process simulated vehicles.
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ REPORT_SHARE = 0.05  # as many withdrawals of earlier reports; the rest are read
 READS = ("/api/snapshot", "/api/fleet", "/api/threats", "/api/convoy",
          "/api/events?limit=50", "/api/protection")
 REQUEST_TIMEOUT_S = 5.0
+first_detail: dict[str, str] = {}  # the first answer of each kind of error, to print
 CONNECTIONS = 32
 
 
@@ -56,6 +60,7 @@ class RunResult:
     loop_rate_hz: float
     jitter_p50_ms: float
     jitter_p99_ms: float
+    lag_p99_ms: float
 
 
 def _free_port() -> int:
@@ -129,27 +134,34 @@ async def _one_run(client: RawClient, rate: int, frame: LocalFrame, rng: random.
         if delay > 0:
             await asyncio.sleep(delay)
         u = rng.random()
+        method, detail = "GET", b""
         try:
             if u < REPORT_SHARE:
-                g = frame.to_geo(EnuPoint(rng.uniform(-250, 850), rng.uniform(500, 650)))
+                method = "POST"
+                g = frame.to_geo(EnuPoint(rng.uniform(-250, 300), rng.uniform(450, 650)))
                 body = json.dumps({"lat_deg": g.lat_deg, "lon_deg": g.lon_deg}).encode()
-                status, payload = await client.request(
+                status, detail = await client.request(
                     "POST", "/api/threats", body, {**auth, "Idempotency-Key": f"b-{next(keys)}"})
                 ok = status == 201
                 if ok:
-                    reported.append(json.loads(payload)["id"])
+                    reported.append(json.loads(detail)["id"])
             elif u < 2 * REPORT_SHARE and reported:
-                status, _ = await client.request("DELETE", f"/api/threats/{reported.pop(0)}",
-                                                 headers=auth)
+                method = "DELETE"
+                status, detail = await client.request(
+                    "DELETE", f"/api/threats/{reported.pop(0)}", headers=auth)
                 ok = status == 200
             else:
-                status, _ = await client.request("GET", READS[i % len(READS)])
+                status, detail = await client.request("GET", READS[i % len(READS)])
                 ok = status == 200
         except (OSError, TimeoutError, asyncio.IncompleteReadError, ValueError) as exc:
             ok, status = False, type(exc).__name__
+        if not ok:
+            key = f"{method} {status}"
+            if key not in errors and detail:
+                first_detail.setdefault(key, detail.decode(errors="replace")[:200])
         latencies.append((time.perf_counter() - scheduled) * 1000.0)
         if not ok:
-            errors[str(status)] += 1
+            errors[f"{method} {status}"] += 1
 
     await asyncio.gather(*(fire(i) for i in range(n)))
     wall = time.perf_counter() - start
@@ -157,7 +169,8 @@ async def _one_run(client: RawClient, rate: int, frame: LocalFrame, rng: random.
     health = json.loads(payload)["control_loop"]
     return RunResult(rate, n, errors, _pct(latencies, 0.5), _pct(latencies, 0.99), n / wall,
                      float(health.get("rate_hz", 0.0)), float(health.get("jitter_p50_ms", 0.0)),
-                     float(health.get("jitter_p99_ms", 0.0)))
+                     float(health.get("jitter_p99_ms", 0.0)),
+                     float(health.get("loop_lag_p99_ms", 0.0)))
 
 
 async def _bench(port: int) -> dict[int, list[RunResult]]:
@@ -196,11 +209,14 @@ def _wait_up(url: str, proc: subprocess.Popen[bytes]) -> None:
 
 
 def main() -> int:
+    backend = sys.argv[1] if len(sys.argv) > 1 else "builtin"
+    if backend not in ("builtin", "fast"):
+        raise SystemExit("usage: python3 -m bench.bench_api [builtin|fast]")
     port = _free_port()
     url = f"http://127.0.0.1:{port}"
     with tempfile.TemporaryDirectory() as tmp:
         env = {**os.environ, "GCS_API_TOKEN": TOKEN, "GCS_DATABASE": str(Path(tmp) / "b.db"),
-               "GCS_SPEEDUP": "1"}
+               "GCS_SPEEDUP": "1", "GCS_BACKEND": backend}
         env.pop("GCS_CONFIG", None)
         proc = subprocess.Popen([sys.executable, "-m", "gcs", "serve", "--port", str(port)],
                                 env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -215,10 +231,11 @@ def main() -> int:
             except subprocess.TimeoutExpired:
                 proc.kill()
     base_p99 = statistics.median(r.p99_ms for r in results[RATES_RPS[0]])
-    print(f"bench_api: gcs serve on loopback, {int(REPORT_SHARE * 100)}% threat reports + reads, "
-          f"open loop, median of {RUNS} runs (station control loop nominal 10 Hz)")
+    print(f"bench_api: gcs serve --backend {backend} on loopback; {REPORT_SHARE:.0%} threat "
+          f"reports, {REPORT_SHARE:.0%} withdrawals, the rest reads; open loop; median of {RUNS} "
+          "runs (station control loop nominal 10 Hz)")
     print(f"{'rate':>6} {'sent':>6} {'err':>4} {'achieved':>9} {'p50 ms':>8} {'p99 ms':>8} "
-          f"{'p99/base':>8} {'loop Hz':>8} {'jit p50':>8} {'jit p99':>8}")
+          f"{'p99/base':>8} {'loop Hz':>8} {'jit p50':>8} {'jit p99':>8} {'lag p99':>8}")
     for rate in RATES_RPS:
         rs = results[rate]
 
@@ -229,8 +246,13 @@ def main() -> int:
         print(f"{rate:>6} {int(med('sent')):>6} {sum(errs.values()):>4} "
               f"{med('achieved_rps'):>9.0f} {med('p50_ms'):>8.2f} {med('p99_ms'):>8.2f} "
               f"{med('p99_ms') / base_p99:>8.2f} {med('loop_rate_hz'):>8.2f} "
-              f"{med('jitter_p50_ms'):>8.2f} {med('jitter_p99_ms'):>8.2f}"
+              f"{med('jitter_p50_ms'):>8.2f} {med('jitter_p99_ms'):>8.2f} "
+              f"{med('lag_p99_ms'):>8.2f}"
               + (f"  errors: {dict(errs)}" if errs else ""))
+    for key, detail in first_detail.items():
+        print(f"first {key}: {detail}")
+    print("jit: |tick interval - 100 ms| of the station's control loop; lag: how late the "
+          "server's event loop wakes a 10 ms sleeper (both over each run's window)")
     p99_200 = statistics.median(r.p99_ms for r in results[200])
     verdict = "meets" if p99_200 < 25.0 else "MISSES"
     print(f"target p99 < 25 ms at 200 rps: {p99_200:.2f} ms ({verdict})")

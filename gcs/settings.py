@@ -11,13 +11,15 @@ Security-relevant defaults: bind to loopback, CORS off, the operator token from
 from __future__ import annotations
 
 import ipaddress
+import json
 import os
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, SecretStr, ValidationError, field_validator
 from pydantic_settings import (
     BaseSettings,
+    NoDecode,
     PydanticBaseSettingsSource,
     SettingsConfigDict,
     TomlConfigSettingsSource,
@@ -38,11 +40,15 @@ class Settings(BaseSettings):
     database: Path = Path("gcs-mission.db")  # SQLite; a restarted station resumes from it
     scenario: Path | None = None  # a scenario TOML (home, geofence, fleet, route, threats)
     fleet: str | None = None  # e.g. "copter:4,rover:1": overrides the scenario's counts
-    connect: list[str] = Field(default_factory=list)  # MAVLink addresses: attach, no simulator
-    speedup: float = Field(default=1.0, gt=0, le=100)  # built-in simulator only
+    # MAVLink addresses of running vehicles: attach to them instead of starting the simulator
+    connect: Annotated[list[str], NoDecode] = Field(default_factory=list)
+    # without connect: "builtin" = the MAVLink simulator (python -m sitl) flown through MAVSDK;
+    # "fast" = in-process simulated vehicles (no MAVLink), for demos and tests on small machines
+    backend: Literal["builtin", "fast"] = "builtin"
+    speedup: float = Field(default=1.0, gt=0, le=100)  # simulators only
     autostart: bool = True  # start the escort as soon as the station runs
     api_token: SecretStr | None = None  # the operator's bearer token (generated if unset)
-    cors_origins: list[str] = Field(default_factory=list)  # empty: CORS off
+    cors_origins: Annotated[list[str], NoDecode] = Field(default_factory=list)  # empty: CORS off
     tile_url: str | None = None  # e.g. "http://tiles.local/{z}/{x}/{y}.png" for the dashboard
     max_body_bytes: int = Field(default=16_384, ge=256, le=10_000_000)
     stream_rate_hz: float = Field(default=10.0, ge=5.0, le=50.0)  # WebSocket snapshots
@@ -54,7 +60,7 @@ class Settings(BaseSettings):
         if isinstance(value, str):  # GCS_CONNECT="tcpout://a:5760,tcpout://b:5770"
             value = value.strip()
             if value.startswith("["):
-                return value
+                return json.loads(value)
             return [v.strip() for v in value.split(",") if v.strip()]
         return value
 

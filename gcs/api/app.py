@@ -61,7 +61,7 @@ def create_app(
             station = runtime.station
             view = SnapshotView(GeoView(station.frame))
             app.state.view = view
-            app.state.monitor = runtime.monitor
+            app.state.monitor = runtime
             app.state.source = runtime.source
             app.state.snapshot_cache = SnapshotCache(
                 station, view, max_age_s=0.5 / settings.stream_rate_hz)

@@ -21,7 +21,7 @@ import statistics
 import time
 from collections import deque
 from collections.abc import AsyncIterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from gcs.errors import InputError
 from gcs.geo import EnuPoint
@@ -97,17 +97,48 @@ class TickMonitor:
         }
 
 
+class LoopLagMonitor:
+    """How late the event loop wakes a 10 ms sleeper: anything that blocks the loop (a long
+    tick, a slow request) shows up here, for the API and the station alike."""
+
+    PERIOD_S = 0.01
+
+    def __init__(self, keep: int = 60_000) -> None:
+        self.lags_s: deque[tuple[float, float]] = deque(maxlen=keep)  # (wall time, lag)
+
+    async def run(self) -> None:
+        while True:
+            t0 = time.perf_counter()
+            await asyncio.sleep(self.PERIOD_S)
+            now = time.perf_counter()
+            self.lags_s.append((now, max(0.0, now - t0 - self.PERIOD_S)))
+
+    def stats(self, window_s: float | None = None) -> dict[str, float]:
+        cut = -1.0 if window_s is None else time.perf_counter() - window_s
+        lags = sorted(lag * 1000.0 for t, lag in self.lags_s if t >= cut)
+        if not lags:
+            return {}
+        return {"loop_lag_p50_ms": lags[len(lags) // 2],
+                "loop_lag_p99_ms": lags[min(len(lags) - 1, int(0.99 * len(lags)))],
+                "loop_lag_max_ms": lags[-1]}
+
+
 @dataclass
 class StationRuntime:
     station: Station
     monitor: TickMonitor
     source: str  # "built-in simulator" or "attached: N vehicles"
     autostart: bool
+    lag: LoopLagMonitor = field(default_factory=LoopLagMonitor)
+
+    def stats(self, window_s: float | None = None) -> dict[str, float | int]:
+        return {**self.monitor.stats(window_s), **self.lag.stats(window_s)}
 
     async def run(self) -> None:
         """The station's loops; starts the escort first when asked (and not resumed)."""
         async with asyncio.TaskGroup() as tg:
             tg.create_task(self.station.run(), name="station")
+            tg.create_task(self.lag.run(), name="loop-lag")
             if self.autostart:
                 await asyncio.sleep(0)
                 await start_escort(self.station)
@@ -165,6 +196,10 @@ def _build(
 @contextlib.asynccontextmanager
 async def open_station(settings: Settings, scenario: Scenario) -> AsyncIterator[StationRuntime]:
     """The station for ``settings`` (simulated or attached), vehicles closed on exit."""
+    if not settings.connect and settings.backend == "builtin":
+        async with _builtin_simulator(settings, scenario) as runtime:
+            yield runtime
+        return
     if not settings.connect:
         world = SimulatedWorld()
         sim: dict[str, Vehicle] = {}
@@ -188,3 +223,23 @@ async def open_station(settings: Settings, scenario: Scenario) -> AsyncIterator[
             yield runtime
         finally:
             runtime.station.store.close()
+
+
+@contextlib.asynccontextmanager
+async def _builtin_simulator(settings: Settings, scenario: Scenario
+                             ) -> AsyncIterator[StationRuntime]:
+    """The built-in MAVLink simulator (``python -m sitl``, a child process) flown through MAVSDK:
+    the same path as real vehicles.  Closing lands the command streams and MAVSDK, then stops
+    the simulator."""
+    from gcs.station.flown import flown_station, simulator, wait_for_fleet
+
+    async with simulator(scenario, "builtin", settings.speedup) as sim, \
+            flown_station(scenario, sim, settings.database, settings.speedup) as run:
+        station = run.station
+        station.stop_when = None  # serve until stopped
+        monitor = TickMonitor(run.clock.period_s / settings.speedup)
+        station.hooks.append(monitor)
+        runtime = StationRuntime(station, monitor, "built-in simulator (MAVLink via MAVSDK)",
+                                 settings.autostart)
+        await wait_for_fleet(station)
+        yield runtime

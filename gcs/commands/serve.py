@@ -34,7 +34,10 @@ def register(subparsers: Any) -> None:
     p.add_argument("--connect", metavar="ADDR", nargs="+",
                    help="attach to running vehicles (e.g. tcpout://127.0.0.1:5760) instead of "
                         "starting the simulator (GCS_CONNECT, comma-separated)")
-    p.add_argument("--speedup", type=float, help="built-in simulator speed-up (GCS_SPEEDUP)")
+    p.add_argument("--backend", choices=["builtin", "fast"],
+                   help="without --connect: builtin = the MAVLink simulator flown through "
+                        "MAVSDK (default); fast = in-process vehicles (GCS_BACKEND)")
+    p.add_argument("--speedup", type=float, help="simulator speed-up (GCS_SPEEDUP)")
     p.add_argument("--no-autostart", action="store_true",
                    help="wait for the start-escort command instead of starting at once")
     p.add_argument("--access-log", action="store_true", help="log every HTTP request")
@@ -65,7 +68,7 @@ def run_serve(args: argparse.Namespace) -> int:
     overrides: dict[str, Any] = {
         "host": args.host, "port": args.port, "database": args.database,
         "scenario": args.scenario, "fleet": args.fleet, "connect": args.connect,
-        "speedup": args.speedup,
+        "speedup": args.speedup, "backend": args.backend,
     }
     if args.no_autostart:
         overrides["autostart"] = False
