@@ -134,34 +134,12 @@ async def connect_vehicles(hub: Any, scenario: Scenario, ports: list[int]) -> di
     return {vid: vehicles[vid] for vid, _ in ids}
 
 
-def _resumable_vehicle_class() -> type:
-    """Thin adapter over the MAVSDK driver for a station restarted mid-mission: a vehicle that is
-    already armed (flying, or a rover driving) is taken over without waiting for MAVSDK's
-    pre-arm health, which a fresh MAVSDK connection does not report for an armed vehicle of the
-    built-in simulator (global position stays "not ok")."""
-    from gcs.vehicles.mavsdk_driver import MavsdkVehicle
-    from gcs.vehicles.mavsdk_telemetry import UNKNOWN_MODE
-
-    class ResumableVehicle(MavsdkVehicle):
-        async def _wait_healthy(self, link: Any, timeout_s: float) -> None:
-            with contextlib.suppress(VehicleTimeout):
-                await link.wait_until(lambda snap: snap.mode != UNKNOWN_MODE,
-                                      min(5.0, max(timeout_s, 0.1)),
-                                      "waiting for the first heartbeat and position")
-            snap = self.latest
-            if snap is not None and snap.armed:
-                log.info("%s: already armed (%s); taking it over", self.vehicle_id, snap.mode)
-                return
-            await super()._wait_healthy(link, timeout_s)
-
-    return ResumableVehicle
-
-
 async def _connect_one(hub: Any, frame: Any, sysid: int, vid: str, kind: VehicleKind,
                        out: dict[str, Any]) -> None:
-    vehicle_class = _resumable_vehicle_class()
+    from gcs.vehicles.mavsdk_driver import MavsdkVehicle
+
     for attempt in range(CONNECT_ATTEMPTS):
-        vehicle = vehicle_class(hub, sysid, frame, vehicle_id=vid, kind=kind)
+        vehicle = MavsdkVehicle(hub, sysid, frame, vehicle_id=vid, kind=kind)
         try:
             await vehicle.connect(CONNECT_TIMEOUT_S / CONNECT_ATTEMPTS)
         except (ConnectionFailed, VehicleTimeout) as exc:
