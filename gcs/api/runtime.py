@@ -214,12 +214,14 @@ async def open_station(settings: Settings, scenario: Scenario) -> AsyncIterator[
                 await v.aclose()
             runtime.station.store.close()
         return
+    from gcs.station.flown import wait_for_fleet
     from gcs.vehicles.fleet import open_fleet  # MAVSDK only when attaching
 
     async with open_fleet(settings.connect, scenario.frame()) as fleet:
         named = _name_attached(list(fleet.vehicles), scenario)
         runtime = _build(scenario, settings, named, VehicleClock(0.1, 1.0))
         try:
+            await wait_for_fleet(runtime.station)
             yield runtime
         finally:
             runtime.station.store.close()
