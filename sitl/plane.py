@@ -204,8 +204,13 @@ class PlaneBehaviour(Behaviour):
             self.guided = self.loiter(v, t.x_m, t.y_m, t.alt_m)
 
     def hold_here(self, v: SimVehicle) -> physics.Target:
+        """Loiter about the current point (call once and keep it: the centre must not move)."""
         s = v.state
         return self.loiter(v, s.x_m, s.y_m, s.alt_m)
+
+    def idle_target(self, v: SimVehicle) -> physics.Target:
+        """AUTO with nothing to fly: loiter about where the mode began (a fixed centre)."""
+        return self.fallback_target(v)
 
     # -- missions ------------------------------------------------------------------------------
 

@@ -90,9 +90,16 @@ class MavClient:
         self._writer.write(data)
 
     async def recv(self, mtype: str | tuple[str, ...], timeout_s: float = 5.0,
-                   where: Callable[[Any], bool] = lambda m: True) -> Any:
-        """The next message of that type (and condition); TimeoutError after timeout_s."""
+                   where: Callable[[Any], bool] = lambda m: True,
+                   ever: bool = False) -> Any:
+        """The next message of that type (and condition); TimeoutError after timeout_s.
+        ``ever``: a matching message received at any time since connecting will do (for
+        messages sent once, such as HOME_POSITION when home is set)."""
         types = (mtype,) if isinstance(mtype, str) else mtype
+        if ever:
+            for _, msg in self.received:
+                if msg.get_type() in types and where(msg):
+                    return msg
         deadline = time.monotonic() + timeout_s
         while True:
             remaining = deadline - time.monotonic()

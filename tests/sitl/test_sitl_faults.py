@@ -126,7 +126,7 @@ async def test_battery_failure_is_reported_and_runs_the_failsafe() -> None:
     async with running_world(parse_vehicles("copter:1"), speedup=10,
                              position_delay_s=0.5) as world:
         c = await MavClient.connect(world.vehicles[0].config.tcp_port)
-        await c.recv("HOME_POSITION", 3)
+        await c.recv("HOME_POSITION", 3, ever=True)
         for msg_id in (mav.MAVLINK_MSG_ID_BATTERY_STATUS, mav.MAVLINK_MSG_ID_SYS_STATUS,
                        mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT):
             await c.set_interval(1, msg_id, 5)
@@ -153,7 +153,7 @@ async def test_energy_used_in_flight_shows_in_battery_status() -> None:
                              position_delay_s=0.5) as world:
         v = world.vehicles[0]
         c = await MavClient.connect(v.config.tcp_port)
-        await c.recv("HOME_POSITION", 3)
+        await c.recv("HOME_POSITION", 3, ever=True)
         await c.set_interval(1, mav.MAVLINK_MSG_ID_BATTERY_STATUS, 2)
         on_ground = await c.recv("BATTERY_STATUS", 2)
         await c.set_mode(1, 4)

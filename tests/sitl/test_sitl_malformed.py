@@ -102,7 +102,7 @@ async def test_unknown_commands_are_unsupported_and_odd_values_are_refused() -> 
     async with running_world(parse_vehicles("copter:1,plane:1"), speedup=4,
                              position_delay_s=0.5) as world:
         c = await MavClient.connect(world.vehicles[0].config.tcp_port)
-        await c.recv("HOME_POSITION", 3)
+        await c.recv("HOME_POSITION", 3, ever=True)
         for unknown in (1, 9999, 31000, 65535, mav.MAV_CMD_DO_ORBIT):
             assert await c.command(1, unknown, 1, 2, 3) == mav.MAV_RESULT_UNSUPPORTED
         assert await c.set_mode(1, 999) == mav.MAV_RESULT_FAILED

@@ -22,7 +22,7 @@ VELOCITY_ONLY = 0b110111000111
 
 
 async def _ready(c: MavClient, sysid: int = 1) -> None:
-    await c.recv("HOME_POSITION", 5)
+    await c.recv("HOME_POSITION", 5, ever=True)
     await c.set_interval(sysid, mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 10)
 
 

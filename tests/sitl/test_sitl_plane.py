@@ -30,7 +30,7 @@ R_MIN = CRUISE_M_S**2 / (GRAVITY * math.tan(math.radians(BANK_DEG)))
 async def _airborne_plane(c: MavClient) -> None:
     await c.recv("HEARTBEAT", 3)
     assert await c.set_interval(1, mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 10) == ACCEPTED
-    await c.recv("HOME_POSITION", 5)
+    await c.recv("HOME_POSITION", 5, ever=True)
     assert await c.command(1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ACCEPTED
     # ArduPlane does not take off on NAV_TAKEOFF (in GUIDED or otherwise): TAKEOFF mode does
     assert await c.command(1, mav.MAV_CMD_NAV_TAKEOFF, *[0] * 6, 50.0) == \
@@ -39,24 +39,31 @@ async def _airborne_plane(c: MavClient) -> None:
     await c.recv("GLOBAL_POSITION_INT", 60, lambda m: m.relative_alt > 45_000)
 
 
-async def _track_radii(c: MavClient, v: SimVehicle, center: tuple[float, float],
-                       settle_s: float, sample_s: float) -> list[float]:
-    """Distances of the track from the centre over sample_s simulated seconds."""
+async def _track(c: MavClient, v: SimVehicle, center: tuple[float, float],
+                 settle_s: float, sample_s: float) -> tuple[list[float], float]:
+    """Distances of the track from the centre over sample_s simulated seconds, and the angle
+    turned about the centre meanwhile (rad, > 0 counter-clockwise)."""
     first = await c.recv("GLOBAL_POSITION_INT", 10)
     t0 = first.time_boot_ms
     radii: list[float] = []
+    turned, last = 0.0, None
     while True:
         m = await c.recv("GLOBAL_POSITION_INT", 10)
         t_s = (m.time_boot_ms - t0) / 1000
         if t_s < settle_s:
             continue
         if t_s > settle_s + sample_s:
-            return radii
+            return radii, turned
         e, n, _ = pymap3d.geodetic2enu(m.lat / 1e7, m.lon / 1e7, 0.0, center[0], center[1], 0.0)
         radii.append(math.hypot(float(e), float(n)))
+        angle = math.atan2(float(n), float(e))
+        if last is not None:
+            turned += (angle - last + math.pi) % (2 * math.pi) - math.pi
+        last = angle
 
 
-async def _reposition(c: MavClient, v: SimVehicle, north_m: float, radius_m: float) -> tuple:
+async def _reposition(c: MavClient, v: SimVehicle, north_m: float,
+                      radius_m: float) -> tuple[float, float]:
     lat, lon = v.origin.to_geo(0.0, north_m)
     result = await c.command_int(1, mav.MAV_CMD_DO_REPOSITION,
                                  mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
@@ -76,8 +83,11 @@ async def test_plane_loiters_at_the_commanded_radius(radius_m: float) -> None:
         center = await _reposition(c, v, 400.0, radius_m)
         assert v.mode == GUIDED
         period_s = 2 * math.pi * abs(radius_m) / CRUISE_M_S
-        radii = await _track_radii(c, v, center, settle_s=90.0, sample_s=1.5 * period_s)
+        radii, turned = await _track(c, v, center, settle_s=90.0, sample_s=1.5 * period_s)
         assert len(radii) > 50
+        # 1.5 turns, clockwise for a positive radius (ArduPilot's convention)
+        assert math.isclose(abs(turned), 1.5 * 2 * math.pi, rel_tol=0.1)
+        assert (turned < 0) == (radius_m > 0)
         mean = statistics.fmean(radii)
         assert abs(mean - abs(radius_m)) <= 0.05 * abs(radius_m), mean
         assert max(abs(r - abs(radius_m)) for r in radii) <= 0.05 * abs(radius_m)
@@ -92,7 +102,7 @@ async def test_plane_never_flies_tighter_than_its_minimum_turn_radius() -> None:
         await _airborne_plane(c)
         center = await _reposition(c, v, 300.0, R_MIN / 3)
         period_s = 2 * math.pi * R_MIN / CRUISE_M_S
-        radii = await _track_radii(c, v, center, settle_s=60.0, sample_s=2 * period_s)
+        radii, _ = await _track(c, v, center, settle_s=60.0, sample_s=2 * period_s)
         assert min(radii) >= R_MIN, (min(radii), R_MIN)
         assert statistics.fmean(radii) <= 1.25 * R_MIN  # it does fly its tightest circle
         await c.aclose()

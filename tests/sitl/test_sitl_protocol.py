@@ -157,7 +157,7 @@ async def test_mission_item_zero_is_home_and_download_matches_upload() -> None:
                              position_delay_s=0.5) as world:
         v = world.vehicles[0]
         client = await MavClient.connect(v.config.tcp_port)
-        await client.recv("HOME_POSITION", 3)
+        await client.recv("HOME_POSITION", 3, ever=True)
         lat, lon = v.position_deg
         items = [(0.0, 0.0)] + [(lat + 1e-4 * i, lon) for i in range(1, 4)]
         client.send(client.mav.mission_count_encode(1, 1, len(items), 0))
