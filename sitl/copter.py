@@ -58,7 +58,6 @@ class CopterBehaviour(Behaviour):
 
     def __init__(self) -> None:
         super().__init__()
-        self.guided: physics.Target | None = None
         self.guided_velocity_s: float | None = None  # when the last velocity target came
         self.takeoff_alt_m: float | None = None
         self.rtl_phase = "climb"

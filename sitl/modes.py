@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from pymavlink.dialects.v20 import ardupilotmega as mav
@@ -85,6 +85,7 @@ class Behaviour:
 
     def __init__(self) -> None:
         self.flying = False
+        self.guided: physics.Target | None = None  # what GUIDED flies
         self.speed_m_s: float | None = None  # DO_CHANGE_SPEED for guided and AUTO
         self.mode_entered_s = 0.0
         self.item_started_s = 0.0
@@ -208,6 +209,8 @@ class Behaviour:
         if not 0 < speed <= self.max_speed_m_s(v):
             return FAILED
         self.speed_m_s = speed
+        if isinstance(self.guided, physics.GoTo):  # applies to the leg being flown, too
+            self.guided = replace(self.guided, speed_m_s=speed)
         return ACCEPTED
 
     def max_speed_m_s(self, v: SimVehicle) -> float:

@@ -59,7 +59,6 @@ class PlaneBehaviour(Behaviour):
 
     def __init__(self) -> None:
         super().__init__()
-        self.guided: physics.Target | None = None
         self.loiter_center: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self.takeoff_heading_rad = 0.0
         self.arrived_s: float | None = None

@@ -61,7 +61,6 @@ class RoverBehaviour(Behaviour):
 
     def __init__(self) -> None:
         super().__init__()
-        self.guided: physics.Target | None = None
 
     def param_defs(self) -> dict[str, ParamDef]:
         p = physics.RoverParams()

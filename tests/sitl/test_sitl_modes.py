@@ -149,3 +149,25 @@ async def test_mavsdk_over_udp_gets_answers_from_the_vehicles_udp_port() -> None
             lat, _ = world.vehicles[1].position_deg
             assert abs(pos.latitude_deg - lat) < 1e-6
         assert not world.vehicles[0].started  # only vehicle 2 was talked to
+
+
+async def test_copter_change_speed_applies_to_the_leg_being_flown() -> None:
+    async with running_world(parse_vehicles("copter:1"), speedup=10,
+                             position_delay_s=0.5) as world:
+        v = world.vehicles[0]
+        c = await MavClient.connect(v.config.tcp_port)
+        await _copter_in_the_air(c)
+        await c.set_interval(1, mav.MAVLINK_MSG_ID_VFR_HUD, 5)
+        lat, lon = v.origin.to_geo(0.0, 300.0)
+        assert await c.command_int(1, mav.MAV_CMD_DO_REPOSITION,
+                                   mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, [-1, 1, 0, 0],
+                                   lat, lon, 10.0) == ACCEPTED
+        await c.recv("VFR_HUD", 10, lambda m: m.groundspeed > 9.5)  # WPNAV_SPEED 10 m/s
+        assert await c.command(1, mav.MAV_CMD_DO_CHANGE_SPEED, 1, 4.0, -1) == ACCEPTED
+        await c.recv("VFR_HUD", 10, lambda m: abs(m.groundspeed - 4.0) < 0.2)
+        c.drain()
+        speeds = [(await c.recv("VFR_HUD", 2)).groundspeed for _ in range(5)]
+        assert all(abs(s - 4.0) < 0.2 for s in speeds), speeds
+        assert await c.command(1, mav.MAV_CMD_DO_CHANGE_SPEED, 1, -3.0, -1) == \
+            mav.MAV_RESULT_FAILED
+        await c.aclose()
