@@ -83,6 +83,8 @@ class DispatchModel(_Model):
     inspection_time_s: NonNegative = 10.0
     keep_out_radius_m: Positive = 40.0  # the re-planned route keeps this far from a threat
     policy: Literal["P", "P1"] = "P"
+    # issue 6: the chapter's P/P1, or a baseline (gcs.planner.baselines) for comparison
+    dispatch_policy: Literal["chapter", "nearest", "round-robin", "least-fuel"] = "chapter"
 
 
 class ThreatModel(_Model):

@@ -41,6 +41,8 @@ class MissionConfig:
     detour_margin_m: float = 5.0  # the detour keeps this much further out than keep-out
     dispatch_safety_margin_s: float = 5.0
     policy: str = "P"  # "P": the chapter's P when certified, else P1; "P1": always P1
+    # issue 6: "chapter" (P/P1 above) or a baseline of gcs.planner.baselines
+    dispatch_policy: str = "chapter"
     start_convoy_when_formed: bool = True
     formation_tolerance_m: float = 5.0
     link_timeout_s: float = 3.0  # MAVSDK's own heartbeat timeout is 3 s
@@ -98,6 +100,7 @@ def config_from_scenario(s: Scenario) -> MissionConfig:
         inspection_time_s=s.dispatch.inspection_time_s,
         keep_out_radius_m=s.dispatch.keep_out_radius_m,
         policy=s.dispatch.policy,
+        dispatch_policy=s.dispatch.dispatch_policy,
         start_convoy_when_formed=s.convoy.start == "when-formed",
         formation_tolerance_m=s.protection.formation_tolerance_m,
     )

@@ -16,11 +16,13 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from gcs.geo import EnuPoint
+from gcs.planner import baselines
 from gcs.planner import dispatch as pd
 from gcs.planner.detour import OperatingArea, plan_detour
 from gcs.planner.route import Route
@@ -28,7 +30,7 @@ from gcs.station.config import MissionConfig
 from gcs.station.state import Decision, EventKind, ThreatState, UavCost, UavRole
 
 if TYPE_CHECKING:
-    from gcs.station.mission import Mission
+    from gcs.station.mission import Mission, UavRecord
 
 _ROLE_FOR_PLANNER = {
     UavRole.ESCORTING: pd.UavRole.ESCORTING,
@@ -40,12 +42,17 @@ _KEEP_OUT_STATES = (
     ThreatState.PERSISTENT, ThreatState.AVOIDED_BY_REPLAN, ThreatState.NOT_INSPECTED_IN_TIME,
 )
 
+# issue 6: an evaluation may script the choice (member ids, decision) -> index into members
+Chooser = Callable[[Sequence[str], pd.DispatchDecision], int]
+
 
 class Dispatcher:
     def __init__(self, config: MissionConfig) -> None:
         self.config = config
         self._area = OperatingArea.polygon([[p.x_m, p.y_m] for p in config.geofence.vertices])
         self._decision_counter = 0
+        self.chooser: Chooser | None = None  # issue 6 (evaluation): overrides the policy
+        self._last_rank: int | None = None  # round-robin's last UAV (index in config.uav_ids)
 
     def evaluate(self, m: Mission) -> None:
         cfg = self.config
@@ -83,10 +90,13 @@ class Dispatcher:
         if dec.threat is None or dec.chosen_uav is None:
             return
         chosen = dec.uav_by_p1 if cfg.policy == "P1" else dec.chosen_uav
-        policy = "P1" if cfg.policy == "P1" else (dec.authoritative_policy or "P1")
+        policy: str = "P1" if cfg.policy == "P1" else (dec.authoritative_policy or "P1")
+        if self.chooser is not None or cfg.dispatch_policy != baselines.CHAPTER:
+            chosen, policy = self._other_choice(members, dec)
         assert chosen is not None
         threat = waiting[dec.threat.index]
         uav = members[chosen]
+        self._last_rank = cfg.uav_ids.index(uav.uav_id)
         costs = tuple(
             UavCost(
                 uav_id=u.uav_id, fuel_now=u.fuel_used_kg,
@@ -104,7 +114,8 @@ class Dispatcher:
             chosen_uav_id=uav.uav_id, policy=policy, costs=costs,
             reason=(f"{uav.uav_id} minimises the projected fuel "
                     f"{'f_i + Q(Va) T_i (P, certified)' if policy == 'P' else 'max of eq. 24 (P1)'}"
-                    f" for threat {threat.threat_id}"),
+                    f" for threat {threat.threat_id}") if policy in ("P", "P1") else
+                   f"{uav.uav_id} chosen by the {policy} policy for threat {threat.threat_id}",
         )
         m.decisions.append(decision)
         m._out.decisions.append(decision)
@@ -114,6 +125,23 @@ class Dispatcher:
         m.emit(EventKind.DECISION, decision.reason, decision_id=decision.decision_id,
                threat_id=threat.threat_id, uav_id=uav.uav_id, policy=policy,
                costs=[c.__dict__ for c in costs])
+
+    def _other_choice(self, members: list[UavRecord], dec: pd.DispatchDecision
+                      ) -> tuple[int, str]:
+        """Issue 6: the evaluation's scripted chooser, or a baseline of the scenario."""
+        if self.chooser is not None:
+            return self.chooser([u.uav_id for u in members], dec), "scripted"
+        assert dec.threat is not None
+        index = baselines.baseline_uav(
+            self.config.dispatch_policy,
+            positions_m=[[u.tel.position.x_m, u.tel.position.y_m] for u in members if u.tel],
+            fuel_used_kg=[u.fuel_used_kg for u in members], threat_m=(dec.threat.x_m,
+                                                                       dec.threat.y_m),
+            candidates=baselines.candidates_of(dec),
+            ranks=[self.config.uav_ids.index(u.uav_id) for u in members],
+            last_rank=self._last_rank,
+        )
+        return index, self.config.dispatch_policy
 
     def check_overrun(self, m: Mission) -> None:
         cfg = self.config
