@@ -10,6 +10,7 @@ import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
@@ -105,7 +106,7 @@ def test_launcher_explains_bad_input_in_one_sentence() -> None:
         assert len(done.stderr.strip().splitlines()) == 1
 
 
-def test_ardupilot_backend_without_binaries_says_how_to_get_them(tmp_path: object) -> None:
+def test_ardupilot_backend_without_binaries_says_how_to_get_them(tmp_path: Path) -> None:
     env = dict(os.environ, ARDUPILOT_SITL_BIN=str(tmp_path), PATH="/nonexistent")
     done = subprocess.run([sys.executable, "-m", "sitl", "--vehicles", "copter:1",
                            "--backend", "ardupilot"], capture_output=True, text=True,
@@ -113,3 +114,31 @@ def test_ardupilot_backend_without_binaries_says_how_to_get_them(tmp_path: objec
     assert done.returncode == 1
     assert done.stderr.startswith("sitl: ") and "Traceback" not in done.stderr
     assert "arducopter" in done.stderr
+
+
+def test_ardupilot_backend_runs_the_binaries_and_leaves_no_orphans(tmp_path: Path) -> None:
+    fake = tmp_path / "arducopter"
+    pid_file = tmp_path / "pids"
+    fake.write_text(f"#!/bin/sh\necho $$ >> {pid_file}\nexec sleep 60\n")
+    fake.chmod(0o755)
+    env = dict(os.environ, ARDUPILOT_SITL_BIN=str(tmp_path))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sitl", "--vehicles", "copter:2", "--backend", "ardupilot",
+         "--workdir", str(tmp_path / "work")],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        assert proc.stdout is not None
+        lines = [proc.stdout.readline().strip() for _ in range(2)]
+        assert lines == ["copter sysid 1: tcp://127.0.0.1:5760",
+                         "copter sysid 2: tcp://127.0.0.1:5770"]
+        for _ in range(50):
+            if pid_file.exists() and len(pid_file.read_text().split()) == 2:
+                break
+            time.sleep(0.1)
+        pids = [int(p) for p in pid_file.read_text().split()]
+    finally:
+        code, err = _stop(proc)
+    assert code == 0, err
+    for pid in pids:
+        assert not Path(f"/proc/{pid}").exists() or "zombie" in Path(
+            f"/proc/{pid}/status").read_text().lower()
