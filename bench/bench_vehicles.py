@@ -9,9 +9,12 @@ the station side: one MAVSDK hub, N :class:`~gcs.vehicles.mavsdk_driver.MavsdkVe
    (``mavsdk.asyncio`` ``TelemetryAsync.subscribe_position``, one per vehicle), which yields a
    bare position (no velocity, mode, clock, local frame) per update.
 2. Setpoints: every copter flying, a 10 Hz ``follow()`` loop per copter for a few seconds:
-   the setpoint rate reached per UAV and the p99 latency of one ``follow()`` call, with the
-   driver's hub pool (64 threads) and, as the baseline, a pool the size of asyncio's default
-   (``min(32, cpu_count + 4)``), which is what MAVSDK's asyncio wrappers run on.
+   the setpoint rate reached per UAV and the p99 latency of one ``follow()`` call.
+3. A burst of commands: all N copters armed at once (each waits for its COMMAND_ACK), wall
+   time, with the driver's hub pool (64 threads) and, as the baseline, a pool the size of
+   asyncio's default (``min(32, cpu_count + 4)``), which MAVSDK's asyncio wrappers run on.
+
+Every link has the simulator's 0.1 s latency each way (``--fault latency:I:0.1``), like a radio.
 
 Each number is the median of RUNS runs.
 """
@@ -36,14 +39,16 @@ from sitl.spec import DEFAULT_HOME
 RUNS = 3
 WINDOW_S = 3.0
 SETPOINT_HZ = 10.0
+LATENCY_S = 0.1
 FRAME = LocalFrame(GeoPoint(DEFAULT_HOME.lat_deg, DEFAULT_HOME.lon_deg, DEFAULT_HOME.alt_m))
 
 
 @contextlib.asynccontextmanager
 async def simulator(n: int) -> AsyncIterator[list[str]]:
+    latency = [arg for i in range(1, n + 1) for arg in ("--fault", f"latency:{i}:{LATENCY_S}")]
     proc = await asyncio.create_subprocess_exec(
         sys.executable, "-m", "sitl", "--vehicles", f"copter:{n}", "--tcp-base-port",
-        "0", "--udp-base-port", "0", "--position-delay", "1",
+        "0", "--udp-base-port", "0", "--position-delay", "1", *latency,
         stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE)
     try:
         assert proc.stdout is not None
@@ -116,23 +121,30 @@ async def setpoint_run(fleet: Fleet) -> tuple[float, float]:
 
 
 async def main(n: int) -> None:
+    default_workers = min(32, (os.cpu_count() or 1) + 4)
     async with simulator(n) as urls, open_fleet(urls, FRAME, timeout_s=60) as fleet:
         ours, base, rate = await telemetry_cost(fleet)
-    print(f"telemetry, {n} copters at 10 Hz ({rate:.0f} snapshots/s): "
-          f"{ours:.0f} us CPU per snapshot (driver) vs {base:.0f} us per position update "
-          f"(MAVSDK asyncio stream): ratio {ours / base:.2f}")
-    default_workers = min(32, (os.cpu_count() or 1) + 4)
-    for label, workers in (("hub pool 64", 64), (f"default-size pool {default_workers}",
-                                                 default_workers)):
-        async with simulator(n) as urls, \
-                open_fleet(urls, FRAME, timeout_s=60, max_workers=workers) as fleet:
-            await asyncio.gather(*(v.arm() for v in fleet))
-            await asyncio.gather(*(v.takeoff(6.0) for v in fleet))
-            runs = [await setpoint_run(fleet) for _ in range(RUNS)]
-        rate_hz = statistics.median(r[0] for r in runs)
-        p99_ms = statistics.median(r[1] for r in runs)
-        print(f"setpoints, {n} copters, {label}: {rate_hz:.1f} Hz per UAV "
-              f"(asked {SETPOINT_HZ:g}), p99 follow() latency {p99_ms:.1f} ms")
+        print(f"telemetry, {n} copters at 10 Hz ({rate:.0f} snapshots/s): "
+              f"{ours:.0f} us CPU per snapshot (driver) vs {base:.0f} us per position update "
+              f"(MAVSDK asyncio stream): ratio {ours / base:.2f}")
+        arm_hub_s = await arm_burst_s(fleet)
+        await asyncio.gather(*(v.takeoff(6.0) for v in fleet))
+        runs = [await setpoint_run(fleet) for _ in range(RUNS)]
+        print(f"setpoints, {n} copters: {statistics.median(r[0] for r in runs):.1f} Hz per UAV "
+              f"(asked {SETPOINT_HZ:g}), p99 follow() latency "
+              f"{statistics.median(r[1] for r in runs):.1f} ms")
+    async with simulator(n) as urls, \
+            open_fleet(urls, FRAME, timeout_s=60, max_workers=default_workers) as fleet:
+        arm_default_s = await arm_burst_s(fleet)
+    print(f"arming {n} copters at once ({LATENCY_S * 2:g} s round trip): {arm_hub_s:.2f} s "
+          f"with the hub pool of 64 vs {arm_default_s:.2f} s with {default_workers} threads: "
+          f"ratio {arm_hub_s / arm_default_s:.2f}")
+
+
+async def arm_burst_s(fleet: Fleet) -> float:
+    started = time.monotonic()
+    await asyncio.gather(*(v.arm() for v in fleet))
+    return time.monotonic() - started
 
 
 if __name__ == "__main__":

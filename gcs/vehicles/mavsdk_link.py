@@ -175,9 +175,11 @@ class MavsdkLink:
         enu = origin.to_enu(self._frame.to_geo(setpoint.position))
         ve, vn, vu = setpoint.velocity_enu_m_s
         offboard = self.offboard
-        await self.call("sending a setpoint", offboard.set_position_velocity_ned,
-                         PositionNedYaw(enu.y_m, enu.x_m, -enu.z_m, yaw_deg),
-                         VelocityNedYaw(vn, ve, -vu, yaw_deg))
+        # Storing and sending a setpoint does not wait for the vehicle: call it in place (a hop
+        # through the pool costs more than the call and adds jitter at 10 Hz x many UAVs).
+        self.call_now("sending a setpoint", offboard.set_position_velocity_ned,
+                      PositionNedYaw(enu.y_m, enu.x_m, -enu.z_m, yaw_deg),
+                      VelocityNedYaw(vn, ve, -vu, yaw_deg))
         strategy = self._strategy
         in_guided = self.latest is not None and self.latest.mode == strategy.mode_name(
             strategy.guided_mode)
@@ -232,6 +234,15 @@ class MavsdkLink:
                 raise
             said = self._said(started)
             raise mavsdk_errors.translate(exc, what, self.vehicle_id, said) from exc
+
+    def call_now(self, what: str, fn: Callable[..., T], *args: Any) -> T:
+        """Run a MAVSDK call that does not wait for the vehicle, on the event loop's thread."""
+        if not self._cache.link_ok:
+            raise mavsdk_errors.link_down(what, self.vehicle_id)
+        try:
+            return fn(*args)
+        except MavsdkError as exc:
+            raise mavsdk_errors.translate(exc, what, self.vehicle_id) from exc
 
 
 def _finite(value: float) -> float:
