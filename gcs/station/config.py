@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
 
 from gcs.errors import ScenarioError
 from gcs.geo import EnuPoint
@@ -54,14 +58,22 @@ class MissionConfig:
         return self.escort_altitude_m + self.altitude_layer_m * index
 
     def fuel_rate_kg_s(self, speed_m_s: float, altitude_m: float) -> float:
-        """Q(v) at the UAV's speed; speeds below the model's minimum-power speed (hover,
-        slow flight) are charged at it, since a drag polar blows up toward zero speed."""
-        alt = self.home_alt_amsl_m + max(altitude_m, 0.0)
-        v_floor = _min_power_speed(self.fuel_model, self.uav_mass_kg, alt)
-        return float(self.fuel_model.rate(max(speed_m_s, v_floor), self.uav_mass_kg, alt))
+        return float(self.fuel_rates_kg_s(np.array([speed_m_s]), np.array([altitude_m]))[0])
+
+    def fuel_rates_kg_s(self, speeds_m_s: np.ndarray, altitudes_m: np.ndarray) -> np.ndarray:
+        """Q(v) at each UAV speed (one vectorised call); speeds below the model's minimum-power
+        speed (hover, slow flight) are charged at it, since a drag polar blows up toward zero
+        speed.  Altitudes are above home."""
+        alt = self.home_alt_amsl_m + np.maximum(altitudes_m, 0.0)
+        model: Any = self.fuel_model  # frozen dataclasses: hashable for the cache
+        floor = np.array([_min_power_speed(model, self.uav_mass_kg, round(a)) for a in alt])
+        rates = self.fuel_model.rate(np.maximum(speeds_m_s, floor), self.uav_mass_kg, alt)
+        return np.asarray(rates, dtype=np.float64).reshape(-1)
 
 
-def _min_power_speed(model: FuelModel, mass_kg: float, alt_m: float) -> float:
+@functools.lru_cache(maxsize=4096)
+def _min_power_speed(model: Any, mass_kg: float, alt_m: float) -> float:
+    """Per metre of altitude (cached): the speed of least power of the model."""
     fn = getattr(model, "minimum_power_speed_m_s", None)
     return float(fn(mass_kg, alt_m)) if fn is not None else 0.5
 

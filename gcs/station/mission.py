@@ -25,6 +25,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from gcs.geo import EnuPoint
 from gcs.station import guidance, operator, safety
 from gcs.station.actions import Hold, Launch, ReturnToLaunch, UploadMission, VehicleCommand
@@ -100,6 +102,7 @@ class Mission:
         self._formed_epoch: int | None = None
         self._clamp_warned: dict[str, float] = {}
         self.start_time_s: float | None = None  # mission clock at start-escort
+        self._fuel_samples: list[tuple[UavRecord, float, float, float]] = []
         self._upload_failures = 0
         self._upload_retry = False
         self.resuming = False  # set by gcs.station.resume until the fleet has reported
@@ -150,9 +153,9 @@ class Mission:
             uav = self.uavs[tel.vehicle_id]
             if uav.tel is not None and tel.in_air:
                 dt = tel.time_s - uav.tel.time_s
-                if 0.0 < dt < 5.0:
+                if 0.0 < dt < 5.0:  # integrated in one vectorised call per tick
                     speed = math.hypot(tel.velocity_enu_m_s[0], tel.velocity_enu_m_s[1])
-                    uav.fuel_used_kg += self.config.fuel_rate_kg_s(speed, tel.position.z_m) * dt
+                    self._fuel_samples.append((uav, speed, tel.position.z_m, dt))
             uav.tel = tel
             uav.last_seen_s = tel.time_s
         elif tel.vehicle_id in self.convoy.rover_ids:
@@ -181,6 +184,7 @@ class Mission:
 
     def tick(self, now_s: float) -> None:
         self.time_s = max(self.time_s, now_s)
+        self._integrate_fuel()
         safety.check_links(self)
         self.convoy.update(self.time_s)
         if self.resuming:
@@ -199,6 +203,15 @@ class Mission:
         self.dispatcher.check_overrun(self)
         guidance.send_setpoints(self)
         self._completion()
+
+    def _integrate_fuel(self) -> None:
+        samples, self._fuel_samples = self._fuel_samples, []
+        if not samples:
+            return
+        rates = self.config.fuel_rates_kg_s(np.array([s[1] for s in samples]),
+                                            np.array([s[2] for s in samples]))
+        for (uav, _speed, _alt, dt), rate in zip(samples, rates, strict=True):
+            uav.fuel_used_kg += float(rate) * dt
 
     def _set_phase(self, phase: MissionPhase) -> None:
         if phase != self.phase:

@@ -74,6 +74,7 @@ class Station:
         self._queues: dict[str, list[VehicleCommand]] = {v: [] for v in self.vehicles}
         self._wake: dict[str, asyncio.Event] = {v: asyncio.Event() for v in self.vehicles}
         self.ticks = 0
+        self.setpoints_sent: dict[str, int] = dict.fromkeys(self.vehicles, 0)
         if resume:
             restore_mission(mission, store.load())
             self._commit()
@@ -130,6 +131,7 @@ class Station:
             async with asyncio.timeout(timeout):
                 if isinstance(cmd, Follow):
                     await vehicle.follow(cmd.setpoint)
+                    self.setpoints_sent[vehicle.vehicle_id] += 1
                 elif isinstance(cmd, Launch):
                     await vehicle.arm()
                     await vehicle.takeoff(cmd.altitude_m)
@@ -152,7 +154,9 @@ class Station:
     def _commit(self) -> None:
         """Persist what the mission produced, then publish events and queue commands."""
         out = self.mission.drain()
-        stored = self.store.write(out.events, out.threats, out.decisions, out.meta)
+        stored: list[Event] = []
+        if out.events or out.threats or out.decisions or out.meta:
+            stored = self.store.write(out.events, out.threats, out.decisions, out.meta)
         for ev in stored:
             self._publish(ev)
         for cmd in out.commands:
