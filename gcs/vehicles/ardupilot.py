@@ -22,6 +22,7 @@ recording fake as well as against the simulator.
 
 from __future__ import annotations
 
+import asyncio
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -48,6 +49,8 @@ REPOSITION_CHANGE_MODE = 1.0  # MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
 SPEED_TYPE_AIRSPEED = 0.0
 SPEED_TYPE_GROUNDSPEED = 1.0
 FIRST_WAYPOINT_SEQ = 2  # 0 is home, 1 the speed
+MAX_ARM_BACKOFF_S = 4.0
+ARMED_CONFIRM_TIMEOUT_S = 5.0
 
 
 @dataclass(frozen=True)
@@ -92,6 +95,8 @@ class FirmwareLink(Protocol):
     ) -> None: ...
 
     async def set_param_float(self, name: str, value: float) -> None: ...
+
+    async def arm_once(self) -> None: ...
 
     async def action_takeoff(self, altitude_m: float) -> None: ...
 
@@ -155,6 +160,21 @@ class FirmwareStrategy:
 
     def mode_name(self, custom_mode: int) -> str:
         return self.modes.get(custom_mode, f"MODE{custom_mode}")
+
+    async def arm(self, link: FirmwareLink) -> None:
+        """Arm, retrying a refusal ``arm_attempts`` times with a doubling back-off (<= 4 s)."""
+        if link.latest is not None and link.latest.armed:
+            return
+        for attempt in range(self.arm_attempts):
+            try:
+                await link.arm_once()
+                break
+            except CommandRejected:
+                if attempt + 1 == self.arm_attempts:
+                    raise
+                await asyncio.sleep(min(MAX_ARM_BACKOFF_S, self.arm_backoff_s * 2**attempt))
+        await link.wait_until(lambda s: s.armed, ARMED_CONFIRM_TIMEOUT_S,
+                              "waiting for the armed state")
 
     async def takeoff(self, link: FirmwareLink, altitude_m: float, timeout_s: float) -> None:
         raise NotImplementedError

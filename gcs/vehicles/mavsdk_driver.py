@@ -25,7 +25,7 @@ from typing import Any
 from mavsdk.autopilot import Autopilot
 from mavsdk.vehicle import Vehicle as MavsdkVehicleType
 
-from gcs.errors import CommandRejected, ConnectionFailed, VehicleError, VehicleTimeout
+from gcs.errors import ConnectionFailed, VehicleError, VehicleTimeout
 from gcs.geo import EnuPoint, GeoPoint, LocalFrame
 from gcs.vehicles.ardupilot import FirmwareStrategy, strategy_for
 from gcs.vehicles.base import Setpoint, Telemetry, VehicleKind
@@ -232,19 +232,7 @@ class MavsdkVehicle:
     async def arm(self) -> None:
         """Arm; retried with a bounded back-off where the firmware needs it (planes)."""
         strategy, link = self._require_connected()
-        if self.latest is not None and self.latest.armed:
-            return
-        for attempt in range(strategy.arm_attempts):
-            try:
-                await link.call("arming", link.action.arm)
-                break
-            except CommandRejected:
-                if attempt + 1 == strategy.arm_attempts:
-                    raise
-                delay_s = min(4.0, strategy.arm_backoff_s * 2**attempt)
-                logger.info("%s: arming refused, retrying in %.1f s", self.vehicle_id, delay_s)
-                await asyncio.sleep(delay_s)
-        await link.wait_until(lambda s: s.armed, 5.0, "waiting for the armed state")
+        await strategy.arm(link)
 
     async def takeoff(self, altitude_m: float) -> None:
         if not (math.isfinite(altitude_m) and altitude_m > 0):

@@ -164,6 +164,9 @@ class MavsdkLink:
                 raise mavsdk_errors.translate(exc, what, self.vehicle_id) from exc
             await self.call(what, param.set_param_int, name, round(value))
 
+    async def arm_once(self) -> None:
+        await self.call("arming", self.action.arm)
+
     async def action_takeoff(self, altitude_m: float) -> None:
         action = self.action
         await self.call("setting the take-off altitude", action.set_takeoff_altitude,

@@ -43,6 +43,7 @@ class RecordingLink:
         self.home = home
         self.calls: list[tuple] = []
         self.after_mode: dict[int, Telemetry] = {}  # the telemetry the vehicle shows next
+        self.arm_refusals = 0  # how many arm requests the vehicle refuses before accepting
 
     async def set_mode(self, custom_mode: int, what: str) -> None:
         self.calls.append(("mode", custom_mode))
@@ -58,6 +59,14 @@ class RecordingLink:
 
     async def set_param_float(self, name: str, value: float) -> None:
         self.calls.append(("param", name, value))
+
+    async def arm_once(self) -> None:
+        self.calls.append(("arm",))
+        if self.arm_refusals > 0:
+            self.arm_refusals -= 1
+            raise CommandRejected("arming was refused (command denied)", vehicle="v")
+        assert self.latest is not None
+        self.latest = dataclasses.replace(self.latest, armed=True)
 
     async def action_takeoff(self, altitude_m: float) -> None:
         self.calls.append(("takeoff", altitude_m))
@@ -263,3 +272,29 @@ async def test_hold_and_rtl_switch_to_the_firmware_modes(strategy, hold, rtl) ->
     await strategy.return_to_launch(link)
     await strategy.start_mission(link)
     assert link.calls == [("mode", hold), ("mode", rtl), ("start",)]
+
+
+async def test_a_plane_refused_right_after_healthy_is_armed_on_a_later_try() -> None:
+    plane = ArduPlane()
+    plane.arm_backoff_s = 0.001
+    link = RecordingLink(snapshot(VehicleKind.PLANE, "FBWA", armed=False))
+    link.arm_refusals = 3
+    await plane.arm(link)
+    assert link.calls == [("arm",)] * 4 and link.latest.armed
+
+
+async def test_arming_gives_up_after_its_bounded_attempts_with_the_refusal() -> None:
+    for strategy in (ArduPlane(), ArduCopter()):
+        strategy.arm_backoff_s = 0.001
+        link = RecordingLink(snapshot(strategy.kind, "GUIDED", armed=False))
+        link.arm_refusals = 100
+        with pytest.raises(CommandRejected, match="arming was refused"):
+            await strategy.arm(link)
+        assert len(link.calls) == strategy.arm_attempts
+    assert ArduPlane.arm_attempts > ArduCopter.arm_attempts
+
+
+async def test_an_armed_vehicle_is_not_armed_again() -> None:
+    link = RecordingLink(snapshot(VehicleKind.ROVER, "HOLD", armed=True))
+    await ArduRover().arm(link)
+    assert link.calls == []
