@@ -56,7 +56,7 @@ async def _fly(system: Any, v: SimVehicle, log: list[str]) -> None:
         await rate(10.0)
     await _first(tel.subscribe_health(), lambda h: h.is_global_position_ok
                  and h.is_home_position_ok and h.is_armable, 20)
-    pos = await _first(tel.subscribe_position(), lambda p: True, 5)
+    pos = await _first(tel.subscribe_position(), lambda p: p.latitude_deg != 0.0, 5)
     home = v.spec.home(HOME)
     assert math.isclose(pos.latitude_deg, home.lat_deg, abs_tol=1e-6)
     assert math.isclose(pos.longitude_deg, home.lon_deg, abs_tol=1e-6)

@@ -144,7 +144,8 @@ async def test_mavsdk_over_udp_gets_answers_from_the_vehicles_udp_port() -> None
             tel = TelemetryAsync(system)
             async def first_position():  # type: ignore[no-untyped-def]
                 async for p in tel.subscribe_position():
-                    return p
+                    if p.latitude_deg != 0.0:  # before its GPS fix a vehicle reports 0, 0
+                        return p
             pos = await asyncio.wait_for(first_position(), 10)
             lat, _ = world.vehicles[1].position_deg
             assert abs(pos.latitude_deg - lat) < 1e-6
