@@ -133,6 +133,9 @@ async def test_copter_arms_takes_off_follows_setpoints_and_returns() -> None:
         home_dist = back.position.distance_xy_m(EnuPoint(0, 0))
         later = await until(copter, lambda s: s.time_s > back.time_s + 6.0, 10.0)
         assert later.position.distance_xy_m(EnuPoint(0, 0)) < home_dist - 5.0
+        # Following again after RTL takes it back into GUIDED (offboard is restarted).
+        await copter.follow(PositionVelocitySetpoint(EnuPoint(0.0, 20.0, 12.0)))
+        assert (await until(copter, lambda s: s.mode == "GUIDED", 5.0)).in_air
 
 
 async def test_plane_takes_off_and_loiters_about_the_commanded_point() -> None:
