@@ -17,6 +17,8 @@ from typing import Any
 
 from gcs.errors import InputError
 
+SWITCH_INTERVAL_S = 0.0005
+
 
 def register(subparsers: Any) -> None:
     p: argparse.ArgumentParser = subparsers.add_parser(
@@ -73,6 +75,9 @@ def run_serve(args: argparse.Namespace) -> int:
     if args.no_autostart:
         overrides["autostart"] = False
     settings = load_settings(args.config, **overrides)
+    # MAVSDK's calls run in worker threads that hold the GIL while they decode; a shorter switch
+    # interval keeps the event loop (the station's ticks and the API) from waiting 5 ms slices.
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
     _check_port_free(settings.host, settings.port)
     app = create_app(settings)
     host = f"[{settings.host}]" if ":" in settings.host else settings.host

@@ -6,6 +6,8 @@ const state = { mission: null, snapshot: null, events: [], ws: null, connected: 
 window.gcsState = state;
 const map = new GcsMap($("#map"));
 window.gcsMap = map;
+$("#follow").addEventListener("change", (e) => { map.follow = e.target.checked; });
+map.onPan = () => { $("#follow").checked = false; };
 
 // ---- the operator token: entered once, kept for this browser session ----------------------
 function token() { return sessionStorage.getItem("gcs-token") || ""; }

@@ -25,6 +25,8 @@ class GcsMap {
     this.tileUrl = null;
     this.tiles = new Map();
     this._fitted = false;
+    this.follow = false;  // keep the convoy in the middle of the map
+    this.onPan = null;
     this._installPanZoom();
   }
 
@@ -32,7 +34,17 @@ class GcsMap {
     this.origin = mission.origin;
     this.tileUrl = mission.tile_url;
     this.fence = mission.geofence.coordinates[0].map((c) => this.toLocal(c[1], c[0]));
-    if (!this._fitted) { this.fit(this.fence); this._fitted = true; }
+  }
+
+  // The first view: the convoy's route with a margin (the whole geofence if there is none).
+  fitOnce(snap) {
+    if (this._fitted || !snap) return;
+    const pts = snap.convoy.route.coordinates.map((c) => this.toLocal(c[1], c[0]));
+    if (pts.length < 2) { this.fit(this.fence); } else {
+      const xs = pts.map((p) => p.x), ys = pts.map((p) => p.y), m = 120;
+      this.fit([{ x: Math.min(...xs) - m, y: Math.min(...ys) - m }, { x: Math.max(...xs) + m, y: Math.max(...ys) + m }]);
+    }
+    this._fitted = true;
   }
 
   // ---- projections: WGS84 <-> local metres (equirectangular about the origin) <-> screen ----
@@ -77,6 +89,8 @@ class GcsMap {
       if (Math.abs(dx) + Math.abs(dy) > 3) this.moved = true;
       if (!this.moved) return;
       this.centre.x -= dx * this.mPerPx; this.centre.y += dy * this.mPerPx;
+      this.follow = false;
+      if (this.onPan) this.onPan();
       drag = { x: e.clientX, y: e.clientY };
     });
     this.canvas.addEventListener("wheel", (e) => {
@@ -104,6 +118,11 @@ class GcsMap {
     this._drawGrid(w, h);
     this._drawFence();
     if (!snap) return;
+    this.fitOnce(snap);
+    if (this.follow) {
+      const c0 = snap.convoy.position.coordinates;
+      this.centre = this.toLocal(c0[1], c0[0]);
+    }
     this._drawRoutes(snap.convoy);
     this._drawThreats(snap);
     this._drawConvoy(snap);
