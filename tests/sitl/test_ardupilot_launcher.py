@@ -263,9 +263,21 @@ REAL_SCRIPT = textwrap.dedent(
 )
 
 
+def _can_unshare_network() -> bool:
+    if shutil.which("unshare") is None:
+        return False
+    try:
+        done = subprocess.run(["unshare", "-rn", "true"], capture_output=True, timeout=10)
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    return done.returncode == 0
+
+
 @pytest.mark.skipif(not REAL_BIN, reason=f"{ardupilot.BIN_ENV} is not set (no real SITL binaries)")
-@pytest.mark.skipif(shutil.which("unshare") is None, reason="unshare(1) is not available")
 def test_real_arducopter_in_a_loopback_only_namespace(tmp_path: pathlib.Path) -> None:
+    if not _can_unshare_network():
+        pytest.skip("cannot create a user + network namespace here (unshare -rn failed); real "
+                    "SITL binds all interfaces, so it is only run isolated")
     cmd = ["unshare", "-rn", "sh", "-c",
            f'ip link set lo up && exec "{sys.executable}" -c "$0" "$1"',
            REAL_SCRIPT, str(tmp_path)]
