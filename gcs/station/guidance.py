@@ -7,8 +7,10 @@
   the vehicle brakes onto the point);
 * inspecting: hold over the threat.
 
-Every setpoint is at the UAV's own altitude layer and clamped into the geofence; a clamp is
-reported (``geofence-clamped``, at most once per UAV per ten seconds).
+Every setpoint is at the UAV's own altitude layer and clamped into the geofence; when the point
+where the vehicle would stop (braking from the setpoint's velocity) is outside, the UAV holds
+where it is instead, so the vehicle too stays inside.  A clamp is reported
+(``geofence-clamped``, at most once per UAV per ten seconds).
 """
 
 from __future__ import annotations
@@ -95,6 +97,14 @@ def send_setpoints(m: Mission) -> None:
         if sp is None:
             continue
         clamped = fence.clamp(sp.position)
+        vx, vy, _vz = sp.velocity_enu_m_s
+        speed = math.hypot(vx, vy)
+        lead_s = speed / (2.0 * BRAKE_ACCEL_M_S2)  # where it would stop if it braked now
+        stop = EnuPoint(sp.position.x_m + vx * lead_s, sp.position.y_m + vy * lead_s)
+        if not fence.contains(stop) and fence.contains(sp.position):
+            # brake now so the vehicle itself stays inside, not just its setpoint
+            clamped = fence.clamp(EnuPoint(uav.tel.position.x_m, uav.tel.position.y_m,
+                                           sp.position.z_m))
         if clamped.distance_xy_m(sp.position) > 1e-6 or abs(clamped.z_m - sp.position.z_m) > 1e-6:
             last = m._clamp_warned.get(uav.uav_id, -math.inf)
             if m.time_s - last >= CLAMP_WARN_EVERY_S:

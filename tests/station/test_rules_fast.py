@@ -1,0 +1,87 @@
+"""Mission rules on the fast path: decisions follow the policy, geofence and fuel reserve."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+from gcs.station.scenario_run import build_fast_station, start_escort
+from gcs.station.state import EventKind, UavRole
+
+from .conftest import SCENARIOS, scenario_with, shipped
+
+
+async def _run(s, tmp_path: Path):  # type: ignore[no-untyped-def]
+    run = build_fast_station(s, tmp_path / "m.sqlite")
+    await start_escort(run.station)
+    await run.station.run()
+    return run
+
+
+async def test_each_decision_picks_the_policys_argmin(tmp_path: Path) -> None:
+    run = await _run(shipped("figure14"), tmp_path)
+    decisions = run.station.decisions(limit=100)
+    assert len(decisions) == 16
+    for d in decisions:
+        reach = [c for c in d.costs if c.can_reach_in_time]
+        assert {c.uav_id for c in d.costs} == {"uav-1", "uav-2"}  # every free UAV's cost
+        key = ((lambda c: c.projected_fuel_if_chosen) if d.policy == "P"
+               else (lambda c: c.projected_max_fuel_if_chosen))
+        assert d.chosen_uav_id == min(reach, key=key).uav_id
+        for c in d.costs:  # P's objective is f_i + Q(Va) T_i with T_i > 0
+            assert c.projected_fuel_if_chosen > c.fuel_now
+            assert c.time_to_clear_s > 0
+
+
+async def test_setpoints_outside_the_geofence_are_pulled_in(tmp_path: Path) -> None:
+    # a fence 20 m east of the convoy: the protection orbits (R = 30 m) reach beyond it
+    s = scenario_with("static", {
+        "vertices = [[-200.0, -200.0], [250.0, -200.0], [250.0, 200.0], [-200.0, 200.0]]":
+        "vertices = [[-200.0, -200.0], [40.0, -200.0], [40.0, 200.0], [-200.0, 200.0]]",
+        "duration_s = 150.0": "duration_s = 80.0"})
+    run = await _run(s, tmp_path)
+    assert run.station.events(EventKind.GEOFENCE_CLAMPED)
+    xs = [row[2] for row in run.recorder.rows if row[7]]
+    assert max(xs) <= 40.0 + 1.5  # the copter brakes onto the fence (overshoot < 1.5 m)
+
+
+async def test_fuel_reserve_sends_the_uav_home(tmp_path: Path) -> None:
+    s = scenario_with("static", {"fuel_capacity = 0.01": "fuel_capacity = 0.0001",
+                                 "duration_s = 150.0": "duration_s = 200.0"})
+    run = await _run(s, tmp_path)
+    reserve = run.station.events(EventKind.FUEL_RESERVE)
+    assert {e.data["uav_id"] for e in reserve} == {"uav-1", "uav-2", "uav-3", "uav-4"}
+    limit = 0.9 * 0.0001
+    assert all(e.data["fuel_used_kg"] >= limit for e in reserve)
+    snap = run.station.snapshot()
+    assert all(u.role == UavRole.RETURNING_TO_LAUNCH for u in snap.uavs)
+    homes = {f"uav-{i + 1}": (5.0 * i, 0.0) for i in range(4)}
+    for u in snap.uavs:  # landed at (or on the way to) home, never left to fly on
+        assert math.dist((u.position.x_m, u.position.y_m), homes[u.uav_id]) < 2.0 or u.in_air
+
+
+def test_gcs_run_fast_from_the_command_line(tmp_path: Path) -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "gcs", "run", str(SCENARIOS / "static.toml"), "--out",
+         str(tmp_path), "--backend", "fast", "--quiet"],
+        capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "coverage" in out.stdout
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["coverage_fraction"] >= 0.99
+
+
+def test_gcs_run_unflyable_scenario_fails_in_one_line(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text((SCENARIOS / "static.toml").read_text().replace(
+        "uav_count = 4", "uav_count = 2"))
+    out = subprocess.run(
+        [sys.executable, "-m", "gcs", "run", str(bad), "--out", str(tmp_path / "o"),
+         "--backend", "fast"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2
+    assert "needs at least 4" in out.stderr and "Traceback" not in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "o" / "summary.json").exists()
