@@ -123,8 +123,10 @@ class MavsdkHub:
         loop = asyncio.get_running_loop()
         deadline = loop.time() + timeout_s
         while True:
-            await self._refresh()
             system = self._systems.get(system_id)
+            if system is None:
+                await self._refresh()  # one refresh serves every vehicle waiting meanwhile
+                system = self._systems.get(system_id)
             if system is not None:
                 return system
             if loop.time() >= deadline:
