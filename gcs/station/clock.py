@@ -12,10 +12,13 @@ from __future__ import annotations
 
 import asyncio
 import time
+from dataclasses import replace
 from typing import Protocol
 
 from gcs.vehicles.base import Telemetry
 from gcs.vehicles.simulated import SimulatedWorld
+
+MAX_EXTRAPOLATION_S = 10.0
 
 
 class MissionClock(Protocol):
@@ -63,9 +66,10 @@ class VehicleClock:
     def now_s(self) -> float:
         if self._now is None:
             return 0.0
-        # between snapshots, extrapolate at most one period so time never stalls nor runs away
+        # between snapshots, extrapolate on the wall clock (at most MAX_EXTRAPOLATION_S), so a
+        # fleet that fell silent still sees time pass and its links time out
         ahead = (time.monotonic() - self._wall_at_now) * self.speedup
-        return self._now + min(ahead, self.period_s)
+        return self._now + min(ahead, MAX_EXTRAPOLATION_S)
 
     def observe(self, tel: Telemetry) -> Telemetry:
         if tel.vehicle_id not in self._offsets:
@@ -74,11 +78,7 @@ class VehicleClock:
         if self._now is None or aligned > self._now:
             self._now = aligned
             self._wall_at_now = time.monotonic()
-        if aligned == tel.time_s:
-            return tel
-        from dataclasses import replace
-
-        return replace(tel, time_s=aligned)
+        return tel if aligned == tel.time_s else replace(tel, time_s=aligned)
 
     async def next_tick(self) -> None:
         self._next_wall += self.period_s / self.speedup

@@ -5,11 +5,14 @@ Same station code as the flown runs; coverage is measured from the recorded posi
 from __future__ import annotations
 
 import json
+import math
+import statistics
 from pathlib import Path
 
 import pytest
 
 from gcs.commands.run import check_flyable, run_fast
+from gcs.station.state import EventKind
 
 from .conftest import shipped
 
@@ -63,3 +66,27 @@ async def test_figure14_clears_all_sixteen_with_balanced_fuel(tmp_path: Path) ->
              (tmp_path / "events.jsonl").read_text().splitlines()
              if json.loads(line)["kind"] == "decision"}
     assert users == {"uav-1", "uav-2"}  # both were sent: the balance is the policy's doing
+
+
+async def test_copters_fly_the_dubins_references_at_speed_v_and_radius_r(tmp_path: Path) -> None:
+    """In steady static protection each copter's track has speed v and curvature radius R."""
+    from gcs.station.scenario_run import build_fast_station, start_escort
+
+    s = shipped("static")
+    run = build_fast_station(s, tmp_path / "m.sqlite")
+    await start_escort(run.station)
+    await run.station.run()
+    v, big_r = s.fleet.cruise_speed_m_s, s.fleet.turn_radius_m
+    formed = run.station.events(kind=EventKind.TEAM_FORMED)[0].time_s
+    for uid in s.uav_ids():
+        pts = [(r[0], r[2], r[3]) for r in run.recorder.rows if r[1] == uid and r[0] > formed]
+        pts = pts[::10]  # one sample per second
+        speeds, radii = [], []
+        for (t0, x0, y0), (_t1, x1, y1), (t2, x2, y2) in zip(pts, pts[1:], pts[2:], strict=False):
+            a, b = math.dist((x0, y0), (x1, y1)), math.dist((x1, y1), (x2, y2))
+            c = math.dist((x0, y0), (x2, y2))
+            area2 = abs((x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0))
+            radii.append(a * b * c / (2.0 * area2))
+            speeds.append((a + b) / (t2 - t0))
+        assert statistics.median(speeds) == pytest.approx(v, rel=0.03), uid
+        assert statistics.median(radii) == pytest.approx(big_r, rel=0.03), uid
