@@ -32,7 +32,8 @@ from gcs.vehicles.mavsdk_driver import MavsdkVehicle
 from gcs.vehicles.mavsdk_hub import DEFAULT_WORKERS, MavsdkHub, normalize_url
 
 _ADDRESS_LINE = re.compile(
-    r"^\s*(?P<kind>[a-z]+)\s+sysid\s+(?P<sysid>\d+):\s+(?P<tcp>tcp://[^\s]+)(?:\s+udp://\S+)?\s*$")
+    r"^\s*(?P<kind>[a-z]+)\s+sysid\s+(?P<sysid>\d+):\s+(?P<tcp>tcp://\S+)"
+    r"(?:\s+udp://(?P<udp>\S+))?\s*$")
 
 
 @dataclass(frozen=True)
@@ -41,7 +42,8 @@ class AnnouncedVehicle:
 
     kind: VehicleKind
     system_id: int
-    url: str  # the MAVSDK connection URL (its TCP address)
+    url: str  # the MAVSDK connection URL of its TCP address (tcpout://...)
+    udp_url: str | None = None  # its own UDP socket, if it has one (udpout://...)
 
 
 def parse_address_line(line: str) -> AnnouncedVehicle:
@@ -54,7 +56,8 @@ def parse_address_line(line: str) -> AnnouncedVehicle:
         kind = VehicleKind(match["kind"])
     except ValueError:
         raise InputError(f"unknown vehicle type {match['kind']!r} in {line.strip()!r}") from None
-    return AnnouncedVehicle(kind, int(match["sysid"]), normalize_url(match["tcp"]))
+    udp = f"udpout://{match['udp']}" if match["udp"] else None
+    return AnnouncedVehicle(kind, int(match["sysid"]), normalize_url(match["tcp"]), udp)
 
 
 class Fleet:

@@ -30,10 +30,12 @@ FRAME = LocalFrame(GeoPoint(HOME.lat_deg, HOME.lon_deg, HOME.alt_m))
 
 
 @contextlib.asynccontextmanager
-async def sim_world(vehicles: str, *, speedup: float = 1.0, position_delay_s: float = 0.5):
+async def sim_world(vehicles: str, *, speedup: float = 1.0, position_delay_s: float = 0.5,
+                    udp: bool = False):
     specs = spec_module.parse_vehicles(vehicles)
     async with world_module.World(specs, HOME, speedup=speedup, tcp_base_port=0,
-                                  udp_base_port=None, position_delay_s=position_delay_s) as world:
+                                  udp_base_port=0 if udp else None,
+                                  position_delay_s=position_delay_s) as world:
         yield world
 
 
@@ -226,3 +228,16 @@ async def test_a_new_station_takes_over_a_vehicle_that_is_already_flying() -> No
             near = await until(copter, lambda s: s.position.distance_xy_m(EnuPoint(5, 5)) < 1.5,
                                10.0)
             assert near.mode == "GUIDED"
+
+
+async def test_a_vehicle_connects_over_its_udp_address_too() -> None:
+    async with sim_world("rover:1,copter:1", udp=True) as world:
+        announced = [parse_address_line(line) for line in world.address_lines()]
+        assert all(a.udp_url for a in announced)
+        urls = [a.udp_url for a in announced if a.udp_url is not None]
+        async with open_fleet(urls, FRAME, timeout_s=20,
+                              system_ids=[a.system_id for a in announced]) as fleet:
+            assert [v.kind for v in fleet] == [VehicleKind.ROVER, VehicleKind.COPTER]
+            copter = fleet["copter-2"]
+            await copter.arm()
+            assert (await until(copter, lambda s: s.armed, 3.0)).link_ok

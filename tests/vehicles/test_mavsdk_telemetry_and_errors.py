@@ -189,8 +189,9 @@ def test_launcher_address_lines_give_kind_system_id_and_url() -> None:
     builtin = parse_address_line("plane sysid 3: tcp://127.0.0.1:5780 udp://127.0.0.1:14570")
     assert (builtin.kind, builtin.system_id, builtin.url) == (
         VehicleKind.PLANE, 3, "tcpout://127.0.0.1:5780")
+    assert builtin.udp_url == "udpout://127.0.0.1:14570"
     real = parse_address_line("copter sysid 1: tcp://127.0.0.1:5760")  # real SITL: no UDP
-    assert (real.kind, real.system_id) == (VehicleKind.COPTER, 1)
+    assert (real.kind, real.system_id, real.udp_url) == (VehicleKind.COPTER, 1, None)
     for bad in ("copter sysid x: tcp://a:1", "boat sysid 1: tcp://127.0.0.1:5760", ""):
         with pytest.raises(InputError):
             parse_address_line(bad)
