@@ -25,7 +25,7 @@ from typing import Any
 from mavsdk.autopilot import Autopilot
 from mavsdk.vehicle import Vehicle as MavsdkVehicleType
 
-from gcs.errors import ConnectionFailed, VehicleError, VehicleTimeout
+from gcs.errors import ConnectionFailed, InputError, VehicleError, VehicleTimeout
 from gcs.geo import EnuPoint, GeoPoint, LocalFrame
 from gcs.vehicles.ardupilot import FirmwareStrategy, strategy_for
 from gcs.vehicles.base import Setpoint, Telemetry, VehicleKind
@@ -66,7 +66,7 @@ class MavsdkVehicle:
         takeoff_timeout_s: float = 90.0,
     ) -> None:
         if not 1 <= system_id <= 255:
-            raise ValueError(f"system id {system_id} is not in 1..255")
+            raise InputError(f"system id {system_id} is not in 1..255")
         self._hub = hub
         self._system_id = system_id
         self._frame = frame
@@ -115,7 +115,15 @@ class MavsdkVehicle:
     # --- connect -----------------------------------------------------------------------------
 
     async def connect(self, timeout_s: float) -> None:
-        """Find the system, set up plugins and telemetry, and wait until it can arm."""
+        """Find the system, set up plugins and telemetry, and wait until it can arm (or take
+        it over if it is already armed).  On failure nothing is left subscribed."""
+        try:
+            await self._connect(timeout_s)
+        except BaseException:
+            await self.aclose()
+            raise
+
+    async def _connect(self, timeout_s: float) -> None:
         loop = asyncio.get_running_loop()
         deadline = loop.time() + timeout_s
         system = await self._hub.wait_for_system(self._system_id, timeout_s)
@@ -236,7 +244,8 @@ class MavsdkVehicle:
 
     async def takeoff(self, altitude_m: float) -> None:
         if not (math.isfinite(altitude_m) and altitude_m > 0):
-            raise ValueError(f"take-off altitude {altitude_m} m must be a positive number")
+            raise InputError(f"take-off altitude {altitude_m} m must be a positive number; "
+                             "nothing was sent")
         strategy, link = self._require_connected()
         await strategy.takeoff(link, altitude_m, self._takeoff_timeout_s)
 

@@ -67,6 +67,7 @@ class MavsdkLink:
         self._cache = cache
         self.ned_origin = LocalFrame(frame.origin)  # the vehicle's LOCAL_NED origin (see connect)
         self.offboard_started = False
+        self._closed = False
         self.action = Action(raw_system)
         self.offboard = Offboard(raw_system)
         self.telemetry = TelemetryPlugin(raw_system)
@@ -113,6 +114,9 @@ class MavsdkLink:
             with contextlib.suppress(Exception):
                 unsubscribe()
         self._unsubscribe.clear()
+        if self._closed:
+            return
+        self._closed = True
         for plugin in (self.action, self.offboard, self.telemetry, self.mission, self.param,
                        self.direct):
             with contextlib.suppress(Exception):
