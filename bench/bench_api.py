@@ -4,7 +4,7 @@ Starts ``gcs serve`` (built-in simulator, real time, its own process) on a free 
 and drives it from this process with an open-loop load (requests are sent on a fixed schedule;
 latency is measured from the *scheduled* time, so a stalled server cannot hide its queue):
 a mix of reads (snapshot, fleet, threats, convoy, events, protection), threat reports (each
-with a new Idempotency-Key, placed behind the start of the convoy's road) and as many
+with a new Idempotency-Key, beside the far end of the road, beyond D) and as many
 withdrawals of earlier reports (so the number of open threats, and the station's work per
 tick, stays bounded).
 For each rate it runs ``RUNS`` times and prints the median p50 / p99, the rate achieved, and
@@ -139,7 +139,7 @@ async def _one_run(client: RawClient, rate: int, frame: LocalFrame, rng: random.
         try:
             if u < REPORT_SHARE:
                 method = "POST"
-                g = frame.to_geo(EnuPoint(rng.uniform(-280, -100), rng.uniform(-280, -100)))
+                g = frame.to_geo(EnuPoint(rng.uniform(620, 680), rng.uniform(300, 440)))
                 body = json.dumps({"lat_deg": g.lat_deg, "lon_deg": g.lon_deg}).encode()
                 status, detail = await client.request(
                     "POST", "/api/threats", body, {**auth, "Idempotency-Key": f"b-{next(keys)}"})
