@@ -36,6 +36,8 @@ _ADVICE_LINK = "check the radio or network link and wait for the vehicle to reco
 
 
 def _describe(name: str) -> str:
+    if name == "UNKNOWN":
+        return "MAVSDK gave no reason"
     return name.lower().replace("_", " ")
 
 

@@ -102,6 +102,10 @@ async def test_a_command_the_vehicle_refuses_is_command_rejected() -> None:
             await copter.takeoff(5.0)  # not armed: ArduCopter refuses NAV_TAKEOFF
         assert str(info.value).endswith("then try again.")
         assert not copter.latest.in_air
+        rover = fleet["rover-1"]
+        with pytest.raises(CommandRejected, match=r"rover-1: starting the mission was refused"):
+            await rover.start_mission()  # there is no mission: AUTO is refused
+        assert rover.latest.mode != "AUTO"
 
 
 async def test_copter_arms_takes_off_follows_setpoints_and_returns() -> None:

@@ -162,7 +162,7 @@ async def test_status_texts_explain_refusals() -> None:
     (OffboardError(OffboardResult.NO_SETPOINT_SET, "start()"), CommandRejected, "no setpoint set"),
     (MissionRawError(MissionRawResult.TOO_MANY_MISSION_ITEMS, "upload_mission()"),
      CommandRejected, "too many mission items"),
-    (RuntimeError("no result attribute"), CommandRejected, "unknown"),
+    (RuntimeError("no result attribute"), CommandRejected, "MAVSDK gave no reason"),
 ])
 def test_mavsdk_errors_become_project_errors_with_a_sentence(exc, kind, words) -> None:
     error = mavsdk_errors.translate(exc, "arming", "copter-1", ["PreArm: Throttle too high"])
