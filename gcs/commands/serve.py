@@ -90,8 +90,9 @@ def run_serve(args: argparse.Namespace) -> int:
         print("gcs serve: bound off loopback, so reads need the token too", file=sys.stderr)
     sys.stdout.flush()
     config = uvicorn.Config(app, host=settings.host, port=settings.port, lifespan="on",
-                            access_log=args.access_log, log_level="warning", ws="websockets-sansio",
-                            timeout_graceful_shutdown=3)
+                            access_log=args.access_log,
+                            log_level="info" if args.access_log else "warning",
+                            ws="websockets-sansio", timeout_graceful_shutdown=3)
     with contextlib.suppress(KeyboardInterrupt):  # uvicorn re-raises Ctrl-C after shutdown
         uvicorn.Server(config).run()
     print("gcs serve: stopped (station and vehicles closed)")

@@ -64,13 +64,18 @@ class Server:
 
 @contextlib.contextmanager
 def running_server(tmp: Path, *, speedup: float = 5.0, env: dict[str, str] | None = None,
-                   args: tuple[str, ...] = ()) -> Iterator[Server]:
+                   args: tuple[str, ...] = (), global_args: tuple[str, ...] = ()
+                   ) -> Iterator[Server]:
+    """``gcs [global_args] serve --port P [args]`` with the token ``TOKEN`` (unless ``env``
+    sets ``GCS_API_TOKEN`` to "", then it is generated and read from the first output lines)."""
     port = free_port()
     full_env = {**os.environ, "GCS_API_TOKEN": TOKEN, "GCS_DATABASE": str(tmp / "mission.db"),
                 "GCS_SPEEDUP": str(speedup), **(env or {})}
     full_env.pop("GCS_CONFIG", None)
+    if not full_env["GCS_API_TOKEN"]:
+        del full_env["GCS_API_TOKEN"]
     proc = subprocess.Popen(
-        [sys.executable, "-m", "gcs", "serve", "--port", str(port), *args],
+        [sys.executable, "-m", "gcs", *global_args, "serve", "--port", str(port), *args],
         env=full_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )
     url = f"http://127.0.0.1:{port}"

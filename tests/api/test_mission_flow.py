@@ -172,6 +172,27 @@ def test_ctrl_c_stops_the_server_cleanly(tmp_path: Path) -> None:
     assert "operator token: the one in GCS_API_TOKEN" in out
 
 
+def test_a_generated_token_is_printed_once_and_never_logged(tmp_path: Path) -> None:
+    with running_server(tmp_path, speedup=2.0, env={"GCS_API_TOKEN": ""},
+                        global_args=("--log-level", "DEBUG"), args=("--access-log",)) as srv:
+        assert srv.process.stdout is not None
+        lines = [srv.process.stdout.readline() for _ in range(2)]
+        token = lines[1].rsplit(":", 1)[1].strip()
+        assert "operator token (shown once)" in lines[1] and len(token) >= 16
+        auth = {"Authorization": f"Bearer {token}"}
+        assert srv.client.post("/api/threats", json=srv.to_geo(50, 50)).status_code == 401
+        r = srv.client.post("/api/threats", json=srv.to_geo(50, 50), headers=auth)
+        assert r.status_code == 201
+        assert srv.client.get("/api/fleet", headers=auth).status_code == 200
+        bad = srv.client.post("/api/threats", json=srv.to_geo(50, 50),
+                              headers={"Authorization": f"Bearer {token}x"})
+        assert bad.status_code == 401 and token not in bad.text
+        stop(srv.process)
+        rest = srv.process.stdout.read()
+    assert "POST /api/threats" in rest  # the access log is on, and ...
+    assert token not in rest  # ... the token is in no log line
+
+
 def test_every_answer_matches_its_public_model(server: Server) -> None:
     from pydantic import TypeAdapter
 
