@@ -36,6 +36,7 @@ from gcs.api.serve_scenario import serve_scenario
 from gcs.api.stream import SnapshotCache
 from gcs.api.stream import router as stream_router
 from gcs.api.views import GeoView, SnapshotView
+from gcs.errors import GcsError
 from gcs.scenario import Scenario
 from gcs.settings import Settings
 
@@ -57,7 +58,13 @@ def create_app(
 
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        async with runtime_factory(settings, the_scenario) as runtime:
+        async with contextlib.AsyncExitStack() as stack:
+            try:
+                runtime = await stack.enter_async_context(
+                    runtime_factory(settings, the_scenario))
+            except GcsError as exc:  # gcs serve reports it in one sentence
+                app.state.startup_error = exc
+                raise
             station = runtime.station
             view = SnapshotView(GeoView(station.frame))
             app.state.view = view
@@ -87,6 +94,7 @@ def create_app(
     app.state.token_check = TokenCheck(the_token)
     app.state.facade = None
     app.state.source = "starting"
+    app.state.startup_error = None
     install_error_handlers(app)
     for router in (fleet.router, convoy.router, threats.router, log.router, mission.router,
                    stream_router, dashboard.router):

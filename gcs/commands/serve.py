@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import errno
+import logging
 import socket
 import sys
 from typing import Any
@@ -93,7 +94,28 @@ def run_serve(args: argparse.Namespace) -> int:
                             access_log=args.access_log,
                             log_level="info" if args.access_log else "warning",
                             ws="websockets-sansio", timeout_graceful_shutdown=3)
-    with contextlib.suppress(KeyboardInterrupt):  # uvicorn re-raises Ctrl-C after shutdown
-        uvicorn.Server(config).run()
+    quiet = _DropStartupTraceback(app)
+    logging.getLogger("uvicorn.error").addFilter(quiet)
+    try:
+        with contextlib.suppress(KeyboardInterrupt):  # uvicorn re-raises Ctrl-C after shutdown
+            uvicorn.Server(config).run()
+    except SystemExit:  # uvicorn exits when the lifespan start-up failed
+        if app.state.startup_error is None:
+            raise
+    if app.state.startup_error is not None:  # the station could not start: one sentence
+        raise app.state.startup_error
     print("gcs serve: stopped (station and vehicles closed)")
     return 0
+
+
+class _DropStartupTraceback(logging.Filter):
+    """uvicorn logs a failed lifespan start-up with a traceback; when the cause is one of ours
+    (it has a sentence for the operator), drop those records and let the CLI print the
+    sentence."""
+
+    def __init__(self, app: Any) -> None:
+        super().__init__()
+        self.app = app
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return self.app.state.startup_error is None or record.levelno < logging.ERROR

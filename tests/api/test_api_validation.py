@@ -167,8 +167,43 @@ def test_the_stream_needs_no_token_on_loopback(server: Server) -> None:
     assert asyncio.run(first())["type"] == "snapshot"
 
 
+def test_cors_is_off_by_default_and_the_dashboard_allows_only_this_server(
+        server: Server) -> None:
+    pre = server.client.options("/api/threats", headers={
+        "Origin": "http://elsewhere.example", "Access-Control-Request-Method": "POST"})
+    assert "access-control-allow-origin" not in pre.headers
+    got = server.client.get("/api/fleet", headers={"Origin": "http://elsewhere.example"})
+    assert "access-control-allow-origin" not in got.headers
+    page = server.client.get("/")
+    assert page.status_code == 200 and "<canvas" in page.text
+    csp = page.headers["content-security-policy"]
+    assert "default-src 'self'" in csp and "http" not in csp.replace("https", "")
+    for asset in ("/static/app.js", "/static/map.js", "/static/style.css"):
+        body = server.client.get(asset).text
+        assert "http://" not in body and "https://" not in body, asset  # nothing from a CDN
+
+
+def test_a_report_survives_a_restart_and_its_key_still_deduplicates(tmp_path: Path) -> None:
+    key = {"Idempotency-Key": "survives-restart"}
+    with running_server(tmp_path, speedup=2.0) as srv:
+        body = {**srv.to_geo(-60.0, 40.0), "note": "before the restart"}
+        first = srv.client.post("/api/threats", json=body, headers={**srv.auth, **key})
+        assert first.status_code == 201
+    with running_server(tmp_path, speedup=2.0) as srv:  # same database
+        again = srv.client.get(f"/api/threats/{first.json()['id']}")
+        assert again.status_code == 200 and again.json()["note"] == "before the restart"
+        retry = srv.client.post("/api/threats", json=body, headers={**srv.auth, **key})
+        assert retry.status_code == 201 and retry.json()["id"] == first.json()["id"]
+        notes = [t["note"] for t in srv.get("/api/threats", params={"limit": 1000})]
+        assert notes.count("before the restart") == 1
+
+
 def test_reads_need_the_token_when_configured(tmp_path: Path) -> None:
-    with running_server(tmp_path, speedup=1.0, env={"GCS_READS_NEED_TOKEN": "true"}) as srv:
+    env = {"GCS_READS_NEED_TOKEN": "true", "GCS_CORS_ORIGINS": "http://ops.example"}
+    with running_server(tmp_path, speedup=1.0, env=env) as srv:
+        pre = srv.client.options("/api/threats", headers={
+            "Origin": "http://ops.example", "Access-Control-Request-Method": "POST"})
+        assert pre.headers.get("access-control-allow-origin") == "http://ops.example"
         is_problem(srv.client.get("/api/fleet"), 401)
         assert srv.client.get("/api/fleet", headers=srv.auth).status_code == 200
         assert srv.client.get("/api/health").status_code == 200  # liveness stays open
