@@ -15,6 +15,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import math
 from collections.abc import AsyncIterator, Callable, Mapping, Sequence
 
 from gcs.errors import GcsError, InputError, VehicleError
@@ -208,6 +209,15 @@ class Station:
         limit: int = 100,
     ) -> Sequence[Event]:
         _check_page(offset, limit)
+        if kind is not None:
+            try:
+                kind = EventKind(kind)
+            except ValueError:
+                names = ", ".join(k.value for k in EventKind)
+                raise InputError(f"unknown event kind {kind!r}: use one of {names}") from None
+        for name, value in (("since_s", since_s), ("until_s", until_s)):
+            if value is not None and not math.isfinite(value):
+                raise InputError(f"{name} must be a finite number of seconds")
         return self.store.events(kind, since_s, until_s, offset, limit)
 
     async def subscribe(self) -> AsyncIterator[Event]:

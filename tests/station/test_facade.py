@@ -52,6 +52,10 @@ async def test_bad_inputs_change_nothing(station) -> None:  # type: ignore[no-un
         await station.append_waypoint(EnuPoint(0, 5000))
     with pytest.raises(InputError, match="limit"):
         station.events(limit=0)
+    with pytest.raises(InputError, match="unknown event kind 'bogus'"):
+        station.events(kind="bogus")
+    with pytest.raises(InputError, match="since_s"):
+        station.events(since_s=float("nan"))
     assert station.events() == []
     assert station.snapshot().threats == ()
 
