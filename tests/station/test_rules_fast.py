@@ -85,3 +85,35 @@ def test_gcs_run_unflyable_scenario_fails_in_one_line(tmp_path: Path) -> None:
     assert "needs at least 4" in out.stderr and "Traceback" not in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "o" / "summary.json").exists()
+
+
+async def test_hold_switches_to_static_orbits_and_resume_drives_on(tmp_path: Path) -> None:
+    from gcs.station.state import CommandKind, ProtectionMode
+
+    run = build_fast_station(shipped("moving"), tmp_path / "m.sqlite")
+    marks: dict[str, float] = {}
+
+    def operator(m, now: float) -> None:  # type: ignore[no-untyped-def]
+        if m.start_time_s is None:
+            return
+        t = now - m.start_time_s
+        if "hold" not in marks and t >= 80.0:
+            marks["hold"] = now
+            m.operator_command(CommandKind.HOLD_CONVOY)
+        elif "hold" in marks and "resume" not in marks and t >= 140.0:
+            marks["resume"] = now
+            marks["x_held"] = m.convoy.position.x_m
+            m.operator_command(CommandKind.RESUME_CONVOY)
+
+    run.station.hooks.insert(0, operator)
+    await start_escort(run.station)
+    await run.station.run()
+    modes = [(e.time_s, e.data["mode"]) for e in run.station.events(
+        EventKind.PROTECTION_REPLANNED, limit=1000)]
+    assert any(marks["hold"] <= t < marks["resume"] and mode == ProtectionMode.STATIC
+               for t, mode in modes)
+    assert any(t >= marks["resume"] and mode == ProtectionMode.MOVING for t, mode in modes)
+    held = [c for c in run.recorder.convoy if marks["hold"] + 10 <= c[0] <= marks["resume"]]
+    assert max(c[1] for c in held) - min(c[1] for c in held) < 1.0  # it really stopped
+    assert run.station.snapshot().phase.value == "complete"
+    assert run.station.snapshot().convoy.position.x_m > marks["x_held"] + 100.0
