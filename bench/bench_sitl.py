@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import os
 import statistics
 import sys
 import time
@@ -162,13 +163,18 @@ def _headless_factor(sim_s: float) -> float:
 
 
 def main() -> None:
-    print("bench_sitl: built-in simulator, one process, one asyncio loop")
-    copter_baseline = _physics_only_steps_per_s([VehicleType.COPTER] * 50, 1.0)
-    print(f"baseline: copter physics alone {copter_baseline:,.0f} vehicle-steps/s "
-          f"= {copter_baseline / 50:,.0f} copters at 50 Hz")
+    print("bench_sitl: built-in simulator, one process, one asyncio loop; load average "
+          f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    baselines = [_physics_only_steps_per_s([VehicleType.COPTER] * 50, 1.0)]
     default_n = _capacity({}, "default streams")
+    baselines.append(_physics_only_steps_per_s([VehicleType.COPTER] * 50, 1.0))
     mavsdk_n = _capacity(MAVSDK_STREAMS_HZ, "MAVSDK streams")
     client_n = _capacity(MAVSDK_STREAMS_HZ, "MAVSDK streams + TCP client each", clients=True)
+    baselines.append(_physics_only_steps_per_s([VehicleType.COPTER] * 50, 1.0))
+    copter_baseline = statistics.median(baselines)
+    print(f"baseline: copter physics alone {copter_baseline:,.0f} vehicle-steps/s "
+          f"= {copter_baseline / 50:,.0f} copters at 50 Hz (median of 3, measured before, "
+          f"between and after the searches: {', '.join(f'{b:,.0f}' for b in baselines)})")
     per_copter = sum(MAVSDK_STREAMS_HZ.values()) + 1
     print(f"capacity at 1x, physics >= 50 Hz: {default_n} copters with default streams "
           f"(target >= 50); {mavsdk_n} with MAVSDK-like streams ({per_copter:.0f} msg/s "
@@ -184,6 +190,8 @@ def main() -> None:
     print(f"headless 2 planes + 1 rover: {median:,.0f}x real time (median of 5 runs of "
           f"600 simulated s; runs {', '.join(f'{f:,.0f}' for f in factors)}; target >= 20x)")
     print(f"  baseline physics alone {base:,.0f}x; ratio {median / base:.2f}")
+    print(f"load average at the end {os.getloadavg()[0]:.1f} (the machine is shared: "
+          "numbers move with the other work on it)")
 
 
 if __name__ == "__main__":
