@@ -109,6 +109,7 @@ def summarize(result: RunResult) -> dict[str, Any]:
         "dispatches": sum(e.kind == EventKind.DECISION for e in result.events),
         "fuel_used": fuel,
         "fuel_unit": "kg",
+        "energy_used_wh": {u.uav_id: u.energy_used_wh for u in snap.uavs},  # as reported
         "max_fuel_used": max(values) if values else 0.0,
         "fuel_imbalance": (max(values) / mean) if mean > 0 else 1.0,
         "min_keep_out_clearance_m": _keep_out_clearance(result),
