@@ -19,19 +19,18 @@ import gc
 import logging
 from collections.abc import AsyncIterator, Callable
 from contextlib import AbstractAsyncContextManager
-from urllib.parse import urlsplit
 
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
 from pydantic import SecretStr
-from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from gcs import __version__
 from gcs.api.auth import TokenCheck, generate_token
 from gcs.api.errors import BodySizeLimit, install_error_handlers
 from gcs.api.routes import convoy, dashboard, fleet, log, mission, threats
 from gcs.api.runtime import StationRuntime, open_station
+from gcs.api.security import LoopbackHostGuard, SecurityHeaders, dashboard_csp
 from gcs.api.serve_scenario import serve_scenario
 from gcs.api.stream import SnapshotCache
 from gcs.api.stream import router as stream_router
@@ -102,7 +101,9 @@ def create_app(
     from gcs.api.routes.dashboard import STATIC_DIR
 
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
-    _add_security_headers(app, settings)
+    app.add_middleware(SecurityHeaders, csp=dashboard_csp(settings.tile_url))
+    if settings.on_loopback:
+        app.add_middleware(LoopbackHostGuard)
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins,
                            allow_methods=["GET", "POST", "PUT", "DELETE"],
@@ -120,41 +121,3 @@ async def _supervise(app: FastAPI, runtime: StationRuntime) -> None:
     except Exception as exc:  # logged once, shown to operators as 503
         logger.error("the station stopped: %s", exc, exc_info=exc)
         app.state.station_error = exc
-
-
-def _add_security_headers(app: FastAPI, settings: Settings) -> None:
-    img_src = "'self' data:"
-    if settings.tile_url:
-        parts = urlsplit(settings.tile_url.replace("{", "").replace("}", ""))
-        if parts.scheme and parts.netloc:
-            img_src += f" {parts.scheme}://{parts.netloc}"
-    csp = (f"default-src 'self'; img-src {img_src}; connect-src 'self' ws: wss:; "
-           "frame-ancestors 'none'")
-    app.add_middleware(SecurityHeaders, csp=csp)
-
-
-class SecurityHeaders:
-    """ASGI middleware: ``nosniff`` everywhere; the dashboard gets a CSP that allows only this
-    server (and the tile server, when configured): no CDN, no inline script."""
-
-    def __init__(self, app: ASGIApp, csp: str) -> None:
-        self.app = app
-        self.csp = csp.encode()
-
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
-            await self.app(scope, receive, send)
-            return
-        path: str = scope.get("path", "")
-        dashboard = path == "/" or path.startswith("/static/")
-
-        async def with_headers(message: Message) -> None:
-            if message["type"] == "http.response.start":
-                headers = list(message.get("headers", []))
-                headers.append((b"x-content-type-options", b"nosniff"))
-                if dashboard:
-                    headers.append((b"content-security-policy", self.csp))
-                message = {**message, "headers": headers}
-            await send(message)
-
-        await self.app(scope, receive, with_headers)

@@ -9,9 +9,10 @@ Every message is one JSON text frame ``{"type": ..., "data": ...}``:
   behind (or the station stopped); the server closes (code 1013) and the client catches up
   with ``GET /api/events?offset=N`` before reconnecting.
 
-When reads need the token (server bound off loopback), the client's first frame must be
-``{"type": "auth", "token": "<token>"}`` within 5 s, or the server closes with code 4401.  The
-token is never taken from the URL (URLs end up in logs).
+A browser page from another origin (not this server, not a configured CORS origin) is refused
+at the handshake.  When reads need the token (server bound off loopback), the client's first
+frame must be ``{"type": "auth", "token": "<token>"}`` within 5 s, or the server closes with
+code 4401.  The token is never taken from the URL (URLs end up in logs).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import time
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from gcs.api.auth import TokenCheck
+from gcs.api.security import origin_allowed
 from gcs.api.views import SnapshotView, event_view
 from gcs.station.facade import MissionFacade
 
@@ -34,6 +36,7 @@ router = APIRouter(tags=["stream"])
 AUTH_TIMEOUT_S = 5.0
 CLOSE_UNAUTHORIZED = 4401
 CLOSE_TRY_AGAIN = 1013
+CLOSE_FORBIDDEN_ORIGIN = 4403
 QUEUE_SIZE = 256
 
 
@@ -70,6 +73,10 @@ async def _authorized(ws: WebSocket, check: TokenCheck) -> bool:
 @router.websocket("/api/stream")
 async def stream(ws: WebSocket) -> None:
     state = ws.app.state
+    if not origin_allowed(ws.headers.get("origin"), ws.headers.get("host"),
+                          state.settings.cors_origins):
+        await ws.close(code=CLOSE_FORBIDDEN_ORIGIN)  # before accepting: a handshake 403
+        return
     await ws.accept()
     facade: MissionFacade | None = getattr(state, "facade", None)
     if facade is None:

@@ -11,7 +11,7 @@ from typing import Any
 
 import pytest
 from websockets.asyncio.client import connect
-from websockets.exceptions import ConnectionClosed
+from websockets.exceptions import ConnectionClosed, InvalidStatus
 
 from tests.api.server import TOKEN, Server, is_problem, running_server
 
@@ -181,6 +181,24 @@ def test_cors_is_off_by_default_and_the_dashboard_allows_only_this_server(
     for asset in ("/static/app.js", "/static/map.js", "/static/style.css"):
         body = server.client.get(asset).text
         assert "http://" not in body and "https://" not in body, asset  # nothing from a CDN
+
+
+def test_loopback_server_refuses_foreign_hosts_and_foreign_websocket_origins(
+        server: Server) -> None:
+    r = server.client.get("/api/fleet", headers={"Host": "rebound.example:8000"})
+    assert "loopback" in is_problem(r, 400)["detail"]
+    assert server.client.get("/api/fleet", headers={"Host": "localhost"}).status_code == 200
+
+    async def stream(origin: str) -> Any:
+        try:
+            async with connect(server.url.replace("http", "ws") + "/api/stream",
+                               origin=origin) as ws:  # type: ignore[arg-type]
+                return json.loads(await asyncio.wait_for(ws.recv(), 5))["type"]
+        except InvalidStatus as refused:
+            return refused.response.status_code
+
+    assert asyncio.run(stream("http://evil.example")) == 403
+    assert asyncio.run(stream(server.url)) == "snapshot"  # the dashboard's own origin
 
 
 def test_a_report_survives_a_restart_and_its_key_still_deduplicates(tmp_path: Path) -> None:
