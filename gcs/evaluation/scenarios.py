@@ -21,7 +21,7 @@ FORMING_S = 33.0  # the fast path forms a team ~33 s after start-escort (take-of
 
 
 def random_scenario(
-    seed: int, uav_count: int, *, threats: int = 16, route_length_m: float = 1800.0,
+    seed: int, uav_count: int, *, threats: int = 16, route_length_m: float = 2400.0,
     legs: int = 4, convoy_speed_m_s: float = 4.0,
 ) -> Scenario:
     """A figure-14-like scenario; the same ``(seed, uav_count, ...)`` gives the same file."""
@@ -78,24 +78,26 @@ def with_policy(scenario: Scenario, policy: str) -> Scenario:
 
 def to_toml(scenario: Scenario) -> str:
     """The scenario as a TOML file ``gcs run`` accepts (for the flown agreement runs)."""
-    raw = scenario.model_dump(mode="json", exclude_defaults=False)
     out: list[str] = []
-    scalars = {k: v for k, v in raw.items() if not isinstance(v, (dict, list))}
-    out += [f"{k} = {_toml_value(v)}" for k, v in scalars.items()]
-    for key, value in raw.items():
-        if isinstance(value, dict):
-            out.append(f"\n[{key}]")
-            for k, v in value.items():
-                if isinstance(v, dict):
-                    inline = ", ".join(f"{kk} = {_toml_value(vv)}" for kk, vv in v.items())
-                    out.append(f"{k} = {{ {inline} }}")
-                else:
-                    out.append(f"{k} = {_toml_value(v)}")
-        elif isinstance(value, list):
-            for item in value:
-                out.append(f"\n[[{key}]]")
-                out += [f"{k} = {_toml_value(v)}" for k, v in item.items()]
+    _toml_table(scenario.model_dump(mode="json"), "", out)
     return "\n".join(out) + "\n"
+
+
+def _toml_table(table: dict[str, Any], name: str, out: list[str]) -> None:
+    if name:
+        out.append(f"\n[{name}]")
+    subs = {k: v for k, v in table.items() if isinstance(v, dict)}
+    arrays = {k: v for k, v in table.items()
+              if isinstance(v, list) and v and all(isinstance(x, dict) for x in v)}
+    for k, v in table.items():
+        if k not in subs and k not in arrays:
+            out.append(f"{k} = {_toml_value(v)}")
+    for k, v in subs.items():
+        _toml_table(v, f"{name}.{k}" if name else k, out)
+    for k, items in arrays.items():
+        for item in items:
+            out.append(f"\n[[{name + '.' if name else ''}{k}]]")
+            out += [f"{kk} = {_toml_value(vv)}" for kk, vv in item.items()]
 
 
 def _toml_value(v: Any) -> str:
