@@ -91,3 +91,25 @@ def test_dashboard_shows_the_fleet_moving_and_reports_a_threat_by_click(tmp_path
         finally:
             browser.close()
     assert hosts == {urlsplit(srv.url).netloc}  # everything from the app itself: no CDN
+
+
+def test_dashboard_asks_for_the_token_when_reads_need_it(tmp_path: Path) -> None:
+    env = {"GCS_READS_NEED_TOKEN": "true", "GCS_BACKEND": "fast"}
+    with running_server(tmp_path, speedup=1.0, env=env) as srv, \
+            playwright_api.sync_playwright() as pw:
+        browser = pw.chromium.launch(
+            executable_path=CHROMIUM,
+            args=["--headless", "--no-sandbox", "--disable-gpu",
+                  "--disable-background-networking"])
+        try:
+            page = browser.new_page()
+            page.goto(srv.url + "/")
+            page.locator("#errors .error").filter(has_text="401").wait_for(timeout=5_000)
+            assert page.evaluate("window.gcsState.snapshot") is None
+            page.fill("#token", TOKEN)
+            page.click("#token-form button")
+            page.wait_for_function("window.gcsState.snapshot && window.gcsState.connected",
+                                   timeout=10_000)
+            assert page.locator("#link").inner_text() == "live"
+        finally:
+            browser.close()

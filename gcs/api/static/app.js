@@ -21,7 +21,7 @@ $("#token-form").addEventListener("submit", (e) => {
   if (value) sessionStorage.setItem("gcs-token", value); else sessionStorage.removeItem("gcs-token");
   $("#token").value = "";
   showTokenState();
-  connect();
+  if (state.mission) connect(); else start();
 });
 
 // ---- errors: every failed call ends up here, visibly ------------------------------------
@@ -52,7 +52,9 @@ async function api(method, path, body, extraHeaders) {
     const detail = (data && (data.detail || data.title)) || resp.statusText;
     showError(`${method} ${path}: ${resp.status} ${detail}`);
     if (resp.status === 401) $("#token").focus();
-    throw new Error(detail);
+    const err = new Error(detail);
+    err.status = resp.status;
+    throw err;
   }
   return data;
 }
@@ -189,9 +191,11 @@ async function start() {
   try {
     state.mission = await api("GET", "/api/mission");
   } catch (err) {
-    setTimeout(start, 2000);
+    if (err.status !== 401) setTimeout(start, 2000);  // 401: wait for the token form
     return;
   }
+  if (state.started) return;
+  state.started = true;
   map.setMission(state.mission);
   const since = Math.max(0, state.mission.time_s - 600);
   api("GET", `/api/events?since_s=${since}&limit=1000`).then((evs) => evs.slice(-100).forEach(addEvent)).catch(() => {});
