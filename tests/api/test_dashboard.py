@@ -12,6 +12,9 @@ import pytest
 from tests.api.server import TOKEN, point_ahead_of_convoy, running_server
 
 CHROMIUM = "/usr/bin/chromium"
+# a function, not an expression: Playwright polls expressions with eval(), which the
+# dashboard's Content-Security-Policy (rightly) forbids
+LIVE = "() => Boolean(window.gcsState.snapshot && window.gcsState.connected)"
 pytestmark = [
     pytest.mark.e2e,
     pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="needs Debian's chromium (.ci/run)"),
@@ -38,8 +41,7 @@ def test_dashboard_shows_the_fleet_moving_and_reports_a_threat_by_click(tmp_path
             page.goto(srv.url + "/")
             page.fill("#token", TOKEN)
             page.click("#token-form button")
-            page.wait_for_function("window.gcsState.snapshot && window.gcsState.connected",
-                                   timeout=10_000)
+            page.wait_for_function(LIVE, timeout=10_000)
             assert page.locator("#fuel .fuel-row").count() == len(srv.get("/api/fleet"))
             before = page.evaluate("window.gcsState.snapshot.uavs.map(u => u.position.coordinates)")
             page.wait_for_timeout(1500)
@@ -108,8 +110,7 @@ def test_dashboard_asks_for_the_token_when_reads_need_it(tmp_path: Path) -> None
             assert page.evaluate("window.gcsState.snapshot") is None
             page.fill("#token", TOKEN)
             page.click("#token-form button")
-            page.wait_for_function("window.gcsState.snapshot && window.gcsState.connected",
-                                   timeout=10_000)
+            page.wait_for_function(LIVE, timeout=10_000)
             assert page.locator("#link").inner_text() == "live"
         finally:
             browser.close()
