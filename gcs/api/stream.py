@@ -65,7 +65,7 @@ async def _authorized(ws: WebSocket, check: TokenCheck) -> bool:
             first = await ws.receive_text()
         msg = json.loads(first)
         token = msg.get("token") if isinstance(msg, dict) and msg.get("type") == "auth" else None
-    except (TimeoutError, ValueError, WebSocketDisconnect):
+    except (TimeoutError, ValueError, KeyError, RuntimeError, WebSocketDisconnect):
         return False
     return check.matches(token if isinstance(token, str) else None)
 
