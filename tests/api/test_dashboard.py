@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
 from pathlib import Path
@@ -96,7 +97,9 @@ def test_dashboard_shows_the_fleet_moving_and_reports_a_threat_by_click(tmp_path
 
 
 def test_dashboard_asks_for_the_token_when_reads_need_it(tmp_path: Path) -> None:
-    env = {"GCS_READS_NEED_TOKEN": "true", "GCS_BACKEND": "fast"}
+    """Also: with a tile URL configured the map loads tiles (here a stand-in from the app)."""
+    env = {"GCS_READS_NEED_TOKEN": "true", "GCS_BACKEND": "fast",
+           "GCS_TILE_URL": "/static/favicon.svg?z={z}&x={x}&y={y}"}
     with running_server(tmp_path, speedup=1.0, env=env) as srv, \
             playwright_api.sync_playwright() as pw:
         browser = pw.chromium.launch(
@@ -105,6 +108,8 @@ def test_dashboard_asks_for_the_token_when_reads_need_it(tmp_path: Path) -> None
                   "--disable-background-networking"])
         try:
             page = browser.new_page()
+            tiles: list[str] = []
+            page.on("request", lambda req: tiles.append(req.url) if "?z=" in req.url else None)
             page.goto(srv.url + "/")
             page.locator("#errors .error").filter(has_text="401").wait_for(timeout=5_000)
             assert page.evaluate("window.gcsState.snapshot") is None
@@ -112,5 +117,14 @@ def test_dashboard_asks_for_the_token_when_reads_need_it(tmp_path: Path) -> None
             page.click("#token-form button")
             page.wait_for_function(LIVE, timeout=10_000)
             assert page.locator("#link").inner_text() == "live"
+            page.wait_for_timeout(500)
+            assert tiles, "no tile was requested"
+            z, x, y = (int(v.split("=")[1]) for v in tiles[0].split("?")[1].split("&"))
+            n = 2 ** z  # a real slippy-map tile near the mission origin (OSM tile formula)
+            lat = math.radians(srv.frame.origin.lat_deg)
+            x0 = (srv.frame.origin.lon_deg + 180.0) / 360.0 * n
+            y0 = (1.0 - math.asinh(math.tan(lat)) / math.pi) / 2.0 * n
+            assert 12 <= z <= 19
+            assert abs(x - x0) < 8 and abs(y - y0) < 8, (z, x, y, x0, y0)
         finally:
             browser.close()
