@@ -184,41 +184,45 @@ def test_sigkill_at_random_moments_loses_no_acknowledged_write(tmp_path: Path) -
     last_time_s = 0.0
     with simulator("copter:2,rover:1", SPEEDUP, home) as connect, \
             httpx.Client(headers={"Authorization": "Bearer x"}, timeout=5.0) as probe:
-        for trial in range(TRIALS + 1):
-            serve = start_serve(db, scenario, connect, log)
-            early = trial < TRIALS and rng.random() < 0.2  # killed before it answers
-            if early:
-                time.sleep(rng.uniform(0.2, 3.0))
-                kill_group(serve.process)
-                kills.append((trial, "starting", time.monotonic() - serve.started_wall_s))
-                continue
-            for _ in range(3):
-                try:
-                    wait_healthy(serve, probe)
-                    break
-                except PortTaken:  # someone took the free port we chose: choose another
-                    serve = start_serve(db, scenario, connect, log)
-            with httpx.Client(base_url=serve.url, headers=serve.auth, timeout=10.0) as c:
-                _check_database(c, acks)
-                deadline = time.monotonic() + 15.0
-                while True:  # the mission resumes: its clock passes where it was
-                    m = _mission(c)
-                    if m["phase"] != "idle" and m["time_s"] > last_time_s:
+        serve: Serve | None = None
+        try:
+            for trial in range(TRIALS + 1):
+                serve = start_serve(db, scenario, connect, log)
+                early = trial < TRIALS and rng.random() < 0.2  # killed before it answers
+                if early:
+                    time.sleep(rng.uniform(0.2, 3.0))
+                    kill_group(serve.process)
+                    kills.append((trial, "starting", time.monotonic() - serve.started_wall_s))
+                    continue
+                for _ in range(3):
+                    try:
+                        wait_healthy(serve, probe)
                         break
-                    assert time.monotonic() < deadline, ("no progress after restart", m)
-                    time.sleep(0.1)
-                if trial == TRIALS:
-                    _finish(c, acks)
-                    break
-                writer = Writer(serve, acks, rng, trial, to_geo)
-                writer.start()
-                time.sleep(rng.uniform(0.1, 2.0))
-                last_time_s = _mission(c)["time_s"]
-                kill_group(serve.process)  # SIGKILL, mid-write most of the time
-                kills.append((trial, "running", time.monotonic() - serve.started_wall_s))
-                writer.stop.set()
-                writer.join(10)
-        kill_group(serve.process, 15)
+                    except PortTaken:  # someone took the free port we chose: choose another
+                        serve = start_serve(db, scenario, connect, log)
+                with httpx.Client(base_url=serve.url, headers=serve.auth, timeout=10.0) as c:
+                    _check_database(c, acks)
+                    deadline = time.monotonic() + 15.0
+                    while True:  # the mission resumes: its clock passes where it was
+                        m = _mission(c)
+                        if m["phase"] != "idle" and m["time_s"] > last_time_s:
+                            break
+                        assert time.monotonic() < deadline, ("no progress after restart", m)
+                        time.sleep(0.1)
+                    if trial == TRIALS:
+                        _finish(c, acks)
+                        break
+                    writer = Writer(serve, acks, rng, trial, to_geo)
+                    writer.start()
+                    time.sleep(rng.uniform(0.1, 2.0))
+                    last_time_s = _mission(c)["time_s"]
+                    kill_group(serve.process)  # SIGKILL, mid-write most of the time
+                    kills.append((trial, "running", time.monotonic() - serve.started_wall_s))
+                    writer.stop.set()
+                    writer.join(10)
+        finally:  # whatever happened, no station is left running
+            if serve is not None:
+                kill_group(serve.process, 15)
     logging.getLogger(__name__).info(
         "%d trials: %d killed running, %d killed starting; %d reports and %d results/withdrawals "
         "acknowledged, answers %s, %d transport errors at the kills", TRIALS,
