@@ -249,8 +249,7 @@ def api_load(duration_s: float, rate: int) -> None:
                 time.sleep(1.0)
             escorting = sum(u["role"] == "escorting" for u in fleet)
             quiet = httpx.get(url + "/api/health?window_s=5", timeout=5).json()["control_loop"]
-            bench_api.DURATION_S[rate] = duration_s
-            result = asyncio.run(_api_run(port, rate))
+            result = asyncio.run(_api_run(port, rate, duration_s))
         finally:
             proc.send_signal(2)
             try:
@@ -258,36 +257,95 @@ def api_load(duration_s: float, rate: int) -> None:
             except subprocess.TimeoutExpired:
                 proc.kill()
     errors = sum(result.errors.values())
+    h = result.health
     print(f"API load: gcs serve (built-in simulator, 10 copters + 1 rover, {escorting} "
           f"escorting at the start), open loop {rate} req/s for {duration_s:g} s, mix of "
-          f"bench_api (5 % reports, 5 % withdrawals, reads)")
-    print(f"  sent {result.sent}, reached {result.achieved_rps:.0f} req/s, errors {errors} "
-          f"{dict(result.errors)}, latency p50 {result.p50_ms:.1f} ms, p99 {result.p99_ms:.1f} ms")
-    print(f"  control loop during the load: {result.loop_rate_hz:.2f} Hz, jitter p50 "
-          f"{result.jitter_p50_ms:.1f} ms, p99 {result.jitter_p99_ms:.1f} ms, event-loop lag p99 "
-          f"{result.lag_p99_ms:.1f} ms; before the load (5 s): jitter p99 "
-          f"{float(quiet.get('jitter_p99_ms', float('nan'))):.1f} ms")
-    for key, detail in bench_api.first_detail.items():
-        print(f"  first {key}: {detail}")
+          f"bench_api (5 % reports, 5 % withdrawals, reads); a request unanswered "
+          f"{bench_api.REQUEST_TIMEOUT_S:g} s after its scheduled time is a timeout")
+    print(f"  sent {result.sent}, answered OK {result.answered} ({result.answered_rps:.0f} "
+          f"req/s), errors {errors} {result.errors}, latency of the answered p50 "
+          f"{result.p50_ms:.1f} ms, p99 {result.p99_ms:.1f} ms")
+    print(f"  control loop during the load: {float(h.get('rate_hz', 0)):.2f} Hz, jitter p50 "
+          f"{float(h.get('jitter_p50_ms', 0)):.1f} ms, p99 {float(h.get('jitter_p99_ms', 0)):.1f}"
+          f" ms, event-loop lag p99 {float(h.get('loop_lag_p99_ms', 0)):.1f} ms; before the "
+          f"load (5 s): jitter p99 {float(quiet.get('jitter_p99_ms', float('nan'))):.1f} ms")
 
 
-async def _api_run(port: int, rate: int) -> Any:
-    import itertools as it
+@dataclass
+class LoadResult:
+    sent: int
+    answered: int
+    errors: dict[str, int]
+    p50_ms: float
+    p99_ms: float
+    answered_rps: float
+    health: dict[str, Any]
+
+
+async def _api_run(port: int, rate: int, duration_s: float) -> LoadResult:
+    """bench_api's open-loop mix, but bounded: a request not answered within
+    ``REQUEST_TIMEOUT_S`` of its scheduled time (queueing for a connection included) counts as
+    a timeout error, so the whole run ends at most that long after the last scheduled one."""
+    import collections
     import json
     import random
 
     from bench import bench_api
-    from gcs.geo import GeoPoint, LocalFrame
+    from gcs.geo import EnuPoint, GeoPoint, LocalFrame
 
     client = bench_api.RawClient("127.0.0.1", port, bench_api.CONNECTIONS)
     await client.open()
+    rng = random.Random(6)
+    auth = {"Authorization": f"Bearer {bench_api.TOKEN}"}
+    latencies: list[float] = []
+    errors: collections.Counter[str] = collections.Counter()
+    reported: list[str] = []
+    keys = itertools.count()
     try:
         _, payload = await client.request("GET", "/api/mission")
         origin = json.loads(payload)["origin"]
         frame = LocalFrame(GeoPoint(origin["lat_deg"], origin["lon_deg"], origin["alt_m"]))
-        return await bench_api._one_run(client, rate, frame, random.Random(6), it.count(), [])
+        n = int(rate * duration_s)
+        start = time.perf_counter() + 0.05
+
+        async def request(i: int) -> tuple[str, bool]:
+            u = rng.random()
+            if u < bench_api.REPORT_SHARE:
+                g = frame.to_geo(EnuPoint(rng.uniform(-280, -100), rng.uniform(-280, -100)))
+                body = json.dumps({"lat_deg": g.lat_deg, "lon_deg": g.lon_deg}).encode()
+                status, detail = await client.request(
+                    "POST", "/api/threats", body, {**auth, "Idempotency-Key": f"l-{next(keys)}"})
+                if status == 201:
+                    reported.append(json.loads(detail)["id"])
+                return f"POST {status}", status == 201
+            if u < 2 * bench_api.REPORT_SHARE and reported:
+                status, _ = await client.request("DELETE", f"/api/threats/{reported.pop(0)}",
+                                                 headers=auth)
+                return f"DELETE {status}", status == 200
+            status, _ = await client.request("GET", bench_api.READS[i % len(bench_api.READS)])
+            return f"GET {status}", status == 200
+
+        async def fire(i: int) -> None:
+            scheduled = start + i * (1.0 / rate)
+            await asyncio.sleep(max(0.0, scheduled - time.perf_counter()))
+            left = scheduled + bench_api.REQUEST_TIMEOUT_S - time.perf_counter()
+            try:
+                key, ok = await asyncio.wait_for(request(i), timeout=max(left, 0.001))
+            except (TimeoutError, OSError, asyncio.IncompleteReadError, ValueError) as exc:
+                key, ok = f"{type(exc).__name__}", False
+            if ok:
+                latencies.append((time.perf_counter() - scheduled) * 1000.0)
+            else:
+                errors[key] += 1
+
+        await asyncio.gather(*(fire(i) for i in range(n)))
+        wall = time.perf_counter() - start
+        _, payload = await client.request("GET", f"/api/health?window_s={wall:.3f}")
+        health = dict(json.loads(payload)["control_loop"])
     finally:
         await client.close()
+    return LoadResult(n, len(latencies), dict(errors), _pct(latencies, 0.5),
+                      _pct(latencies, 0.99), len(latencies) / wall, health)
 
 
 def main() -> None:
