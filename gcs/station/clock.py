@@ -19,6 +19,7 @@ from gcs.vehicles.base import Telemetry
 from gcs.vehicles.simulated import SimulatedWorld
 
 MAX_EXTRAPOLATION_S = 10.0
+SILENT_FLEET_WALL_S = 1.0
 
 
 class MissionClock(Protocol):
@@ -66,10 +67,13 @@ class VehicleClock:
     def now_s(self) -> float:
         if self._now is None:
             return 0.0
-        # between snapshots, extrapolate on the wall clock (at most MAX_EXTRAPOLATION_S), so a
-        # fleet that fell silent still sees time pass and its links time out
-        ahead = (time.monotonic() - self._wall_at_now) * self.speedup
-        return self._now + min(ahead, MAX_EXTRAPOLATION_S)
+        # Between snapshots time moves on at most one period (a busy loop must not run the
+        # mission clock ahead of the vehicles: their links would seem to time out).  Only when
+        # the whole fleet has been silent for SILENT_FLEET_WALL_S of wall time does it move on
+        # with the wall clock (bounded), so the silent vehicles' links do time out.
+        silent_wall = time.monotonic() - self._wall_at_now
+        cap = MAX_EXTRAPOLATION_S if silent_wall >= SILENT_FLEET_WALL_S else self.period_s
+        return self._now + min(silent_wall * self.speedup, cap)
 
     def observe(self, tel: Telemetry) -> Telemetry:
         if tel.vehicle_id not in self._offsets:

@@ -152,9 +152,8 @@ class Dispatcher:
         for threat in m.threats.values():
             if threat.state != ThreatState.DETECTED:
                 continue
-            arc, offset = route.project([[threat.position.x_m, threat.position.y_m]])
-            if float(offset[0]) > cfg.keep_out_radius_m:
-                continue
+            # also off-road ones: a threat the convoy passes uninspected must not stay open
+            arc, _offset = route.project([[threat.position.x_m, threat.position.y_m]])
             ahead = float(arc[0]) - m.convoy.progress_m - cfg.keep_out_radius_m
             if ahead <= cfg.convoy_speed_m_s * (cfg.dispatch_safety_margin_s + 2.0):
                 late.append(threat)
@@ -174,6 +173,15 @@ class Dispatcher:
         base = self._base_route(m)
         if len(base) < 2:
             return False
+        inside = [t for t in keep if min(t.position.distance_xy_m(base[0]),
+                                         t.position.distance_xy_m(base[-1]))
+                  < (t.keep_out_radius_m or cfg.keep_out_radius_m) + cfg.detour_margin_m]
+        if inside:  # too late to keep out of these: the convoy (or the goal) is already in them
+            m.emit(EventKind.REPLAN,
+                   "the convoy (or its destination) is already within the keep-out circle of "
+                   f"{', '.join(t.threat_id for t in inside)}; the re-plan avoids the others",
+                   ok=True, reason=reason, unavoidable=[t.threat_id for t in inside])
+            keep = [t for t in keep if t not in inside]
         centres = [[t.position.x_m, t.position.y_m] for t in keep]
         # the rovers cut corners by up to their waypoint radius: plan with a margin
         radii = [(t.keep_out_radius_m or cfg.keep_out_radius_m) + cfg.detour_margin_m

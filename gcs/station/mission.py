@@ -220,8 +220,8 @@ class Mission:
             self._save_meta()
 
     def _resume_progress(self) -> None:
-        if any(u.tel is None for u in self.uavs.values()):
-            return  # wait until every UAV reported once (a lost one is caught by the link check)
+        if any(u.tel is None for u in self.uavs.values()) or not self.convoy.has_telemetry:
+            return  # wait until every vehicle reported once: the convoy's progress comes from it
         self.resuming = False
         for uav in self.uavs.values():
             if uav.role == UavRole.LAUNCHING and uav.tel is not None and not uav.tel.in_air:

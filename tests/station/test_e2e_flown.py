@@ -53,7 +53,9 @@ async def test_figure12_clears_one_threat_and_replans_around_the_persistent(
 
 async def test_figure14_clears_all_sixteen_with_balanced_fuel(tmp_path: Path) -> None:
     summary = await _fly("figure14", tmp_path, 15.0)
-    assert summary["threats_cleared"] == 16
+    notes = [line[:300] for line in (tmp_path / "events.jsonl").read_text().splitlines()
+             if '"not-inspected-in-time"' in line or '"vehicle-error"' in line]
+    assert summary["threats_cleared"] == 16, (summary, notes)
     assert summary["fuel_imbalance"] <= 1.10
 
 
@@ -109,11 +111,16 @@ async def test_killed_station_restarted_on_its_database_loses_no_threat(
             await second.station.run()
             snap = second.station.snapshot()
             resumed = second.station.events(EventKind.STATION_RESUMED)
+            late_events = [(round(e.time_s), e.message[:90]) for e in second.station.events(
+                since_s=second.station.mission.start_time_s or 0.0, limit=1000)
+                if e.kind not in (EventKind.THREAT_REPORTED,)]
+            (tmp_path / "late.txt").write_text("\n".join(map(str, late_events)))
     assert len(snap.threats) == 16
     assert {t.threat_id for t in snap.threats} >= before
     # none is left open; the downtime may make one too late to inspect (then the route avoids it)
-    assert not [t.threat_id for t in snap.threats if t.state.is_open]
-    cleared = sum(t.state == ThreatState.CLEARED for t in snap.threats)
-    assert cleared >= 14, [(t.threat_id, t.state.value) for t in snap.threats]
+    diag = ([(u.uav_id, u.role.value, u.in_air, round(u.position.z_m), u.mode)
+             for u in snap.uavs], snap.convoy.progress_m, snap.phase.value, late_events)
+    assert not [t.threat_id for t in snap.threats if t.state.is_open], diag
+    assert sum(t.state == ThreatState.CLEARED for t in snap.threats) >= len(before) - 1
     assert snap.phase.value == "complete"
     assert len(resumed) == 1
