@@ -85,6 +85,20 @@ def test_dashboard_shows_the_fleet_moving_and_reports_a_threat_by_click(tmp_path
             srv.wait_for("the threat cleared", lambda: srv.get(
                 f"/api/threats/{threat['id']}")["state"] == "cleared", timeout_s=5)
 
+            # add a waypoint by clicking (mode "Add waypoint"), then remove it from the panel
+            route = srv.get("/api/convoy/route")["waypoints"]
+            page.check("input[name=mode][value=waypoint]")
+            end = srv.to_enu([route[-1]["lon_deg"], route[-1]["lat_deg"], 0.0])
+            wp = srv.to_geo(end.x_m - 60.0, end.y_m)
+            xy = page.evaluate(f"window.gcsMap.toScreen({wp['lat_deg']}, {wp['lon_deg']})")
+            page.mouse.click(box["x"] + xy["x"], box["y"] + xy["y"])
+            srv.wait_for("the new waypoint", lambda: len(
+                srv.get("/api/convoy/route")["waypoints"]) == len(route) + 1, timeout_s=5)
+            last = page.locator(f".waypoint[data-index='{len(route)}'] button")
+            last.wait_for(timeout=5_000)
+            last.click()
+            srv.wait_for("the waypoint removed", lambda: srv.get("/api/convoy/route")[
+                "waypoints"] == route, timeout_s=5)
             assert not problems, problems  # no script errors, no failed loads so far
             # an API error is shown, not swallowed: a write with a wrong token
             page.evaluate("sessionStorage.setItem('gcs-token', 'wrong-token-000000')")

@@ -129,6 +129,26 @@ function renderPanel() {
   }));
   renderDecision(s.last_decision);
   renderThreats(s.threats);
+  renderRoute(s.convoy.original_route.coordinates);
+}
+
+// Re-build a list only when what it shows changed (so its buttons stay put under the cursor).
+const shown = {};
+function changed(name, value) {
+  const key = JSON.stringify(value);
+  if (shown[name] === key) return false;
+  shown[name] = key;
+  return true;
+}
+
+function renderRoute(coords) {
+  if (!changed("route", coords)) return;
+  $("#route").replaceChildren(...coords.map((c, i) => {
+    const b = el("button", { title: `remove waypoint W${i}` }, "×");
+    b.addEventListener("click", () => api("DELETE", `/api/convoy/route/waypoints/${i}`).catch(() => {}));
+    return el("div", { class: "waypoint", "data-index": String(i) },
+              `W${i} ${c[1].toFixed(5)}, ${c[0].toFixed(5)} `, b);
+  }));
 }
 
 function renderDecision(d) {
@@ -147,7 +167,7 @@ function renderDecision(d) {
 
 const OPEN = new Set(["reported", "detected", "assigned", "inspecting"]);
 function renderThreats(threats) {
-  if (!threats.length) return;
+  if (!threats.length || !changed("threats", threats.map((t) => [t.id, t.state, t.assigned_uav_id]))) return;
   $("#threats").className = "";
   const sorted = [...threats].sort((a, b) => OPEN.has(b.state) - OPEN.has(a.state) || b.reported_at_s - a.reported_at_s);
   $("#threats").replaceChildren(...sorted.slice(0, 30).map((t) => {
