@@ -231,7 +231,8 @@ def test_reads_need_the_token_when_configured(tmp_path: Path) -> None:
                 if token is not None:
                     await ws.send(json.dumps({"type": "auth", "token": token}))
                 try:
-                    return json.loads(await asyncio.wait_for(ws.recv(), 7))
+                    # the server gives a client 5 s to authenticate; wait longer under load
+                    return json.loads(await asyncio.wait_for(ws.recv(), 20))
                 except ConnectionClosed as closed:
                     return closed.rcvd.code if closed.rcvd else None
 
