@@ -238,7 +238,8 @@ def api_load(duration_s: float, rate: int) -> None:
                "GCS_BACKEND": "builtin", "GCS_FLEET": "copter:10,rover:1"}
         env.pop("GCS_CONFIG", None)
         proc = subprocess.Popen([sys.executable, "-m", "gcs", "serve", "--port", str(port)],
-                                env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                                env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                start_new_session=True)
         try:
             bench_api._wait_up(url, proc)
             deadline = time.monotonic() + FORM_TIMEOUT_S
@@ -254,8 +255,9 @@ def api_load(duration_s: float, rate: int) -> None:
             proc.send_signal(2)
             try:
                 proc.wait(15)
-            except subprocess.TimeoutExpired:
-                proc.kill()
+            except subprocess.TimeoutExpired:  # its simulator child too: the whole group
+                os.killpg(proc.pid, 9)
+                proc.wait(5)
     errors = sum(result.errors.values())
     h = result.health
     print(f"API load: gcs serve (built-in simulator, 10 copters + 1 rover, {escorting} "

@@ -239,6 +239,9 @@ def _finish(c: httpx.Client, acks: Acks) -> None:
         t = c.get(f"/api/threats/{tid}").json()
         if t["state"] not in TERMINAL:
             r = c.delete(f"/api/threats/{tid}")
+            if r.status_code == 422:  # resolved by the station meanwhile (e.g. not in time)
+                assert c.get(f"/api/threats/{tid}").json()["state"] in TERMINAL
+                continue
             assert r.status_code == 200, r.text
             acks.states[tid] = "withdrawn"
     deadline = time.monotonic() + 150.0
