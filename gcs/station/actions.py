@@ -32,11 +32,12 @@ class Follow:
 
 @dataclass(frozen=True)
 class UploadMission:
-    """Replace a rover's mission (also while it drives) and start it."""
+    """Replace a rover's mission (also while it drives) and, if it is not driving one, start it."""
 
     vehicle_id: str
     waypoints: tuple[EnuPoint, ...]
     speed_m_s: float
+    start: bool = True  # False: it is already in AUTO; the upload alone re-routes it
 
 
 @dataclass(frozen=True)

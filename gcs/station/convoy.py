@@ -49,6 +49,9 @@ class ConvoyTracker:
     def planner(self) -> Route | None:
         return self._route
 
+    def latest(self, rover_id: str) -> Telemetry | None:
+        return self._tels.get(rover_id)
+
     def on_telemetry(self, tel: Telemetry) -> None:
         self._tels[tel.vehicle_id] = tel
 

@@ -330,7 +330,13 @@ class Mission:
         if not waypoints:
             return
         for rid in self.config.rover_ids:
-            self.command(UploadMission(rid, waypoints, self.config.convoy_speed_m_s))
+            tel = self.convoy.latest(rid)
+            driving = tel is not None and tel.armed and tel.mode == "AUTO"
+            # a driving rover goes on from where it is: its first item is the next waypoint,
+            # not the point it is at (which it would "reach" at once and skip past)
+            items = waypoints[1:] if driving and len(waypoints) > 1 else waypoints
+            self.command(UploadMission(rid, items, self.config.convoy_speed_m_s,
+                                       start=not driving))
 
     def on_command_failed(self, cmd: VehicleCommand, why: str) -> None:
         """A vehicle refused or did not finish a command; a failed route upload is retried."""

@@ -138,8 +138,9 @@ class Station:
                     await vehicle.takeoff(cmd.altitude_m)
                 elif isinstance(cmd, UploadMission):
                     await vehicle.upload_mission(cmd.waypoints, cmd.speed_m_s)
-                    await vehicle.arm()  # a rover must be armed to drive (no-op if it is)
-                    await vehicle.start_mission()
+                    if cmd.start:
+                        await vehicle.arm()  # a rover must be armed to drive (no-op if it is)
+                        await vehicle.start_mission()
                 elif isinstance(cmd, Hold):
                     await vehicle.hold()
                 elif isinstance(cmd, ReturnToLaunch):
