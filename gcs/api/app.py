@@ -29,6 +29,7 @@ from gcs import __version__
 from gcs.api.auth import TokenCheck, generate_token
 from gcs.api.errors import BodySizeLimit, install_error_handlers
 from gcs.api.routes import convoy, dashboard, fleet, log, mission, threats
+from gcs.api.routes.docs import install_docs
 from gcs.api.runtime import StationRuntime, open_station
 from gcs.api.security import LoopbackHostGuard, SecurityHeaders, dashboard_csp
 from gcs.api.serve_scenario import serve_scenario
@@ -87,6 +88,8 @@ def create_app(
         version=__version__,
         summary="Operators' API: fleet, convoy, protection, threats, decisions, events.",
         lifespan=lifespan,
+        docs_url=None,  # served offline by gcs.api.routes.docs (no CDN)
+        redoc_url=None,
     )
     app.state.settings = settings
     app.state.token = the_token
@@ -101,6 +104,7 @@ def create_app(
     from gcs.api.routes.dashboard import STATIC_DIR
 
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
+    install_docs(app)
     app.add_middleware(SecurityHeaders, csp=dashboard_csp(settings.tile_url))
     if settings.on_loopback:
         app.add_middleware(LoopbackHostGuard)
