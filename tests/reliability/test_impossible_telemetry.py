@@ -79,7 +79,7 @@ def test_one_vehicles_clock_jump_does_not_move_the_mission_clock() -> None:
     def tel(vid: str, t: float) -> Telemetry:
         return Telemetry(vehicle_id=vid, kind=VehicleKind.COPTER, time_s=t,
                          position=EnuPoint(0, 0, 10), velocity_enu_m_s=(0, 0, 0),
-                         heading_rad=0.0, armed=True, in_air=True, mode="GUIDED")
+                         heading_rad=0.0, armed=True, in_air=True, mode="GUIDED", link_ok=True)
 
     for t in (10.0, 10.1, 10.2):
         clock.observe(tel("uav-1", t))
