@@ -52,7 +52,8 @@ def _one(task: tuple[int, int, int, float, bool]) -> dict[str, Any]:
     return {
         "seed": seed, "uavs": uavs, "threats": threats,
         "policies": {p: {"max_fuel_kg": o.max_fuel_kg, "uninspected": o.uninspected,
-                         "assignments": list(o.assignments)} for p, o in runs.items()},
+                         "assignments": list(o.assignments), "end_time_s": o.end_time_s,
+                         "complete": o.complete} for p, o in runs.items()},
         "best_uninspected": search.best_key[0], "best_fuel_kg": search.best_fuel_kg,
         "lower_bound_kg": search.lower_bound_kg, "exact": search.exact,
         "best_sequence": list(search.best_sequence), "search_leaves": search.leaves,
@@ -89,7 +90,11 @@ def _search_summary(rows: list[dict[str, Any]]) -> str:
         if r["policies"][p]["uninspected"] == r["best_uninspected"]) * (1 - 1e-12)
         for r in rows if any(r["policies"][p]["uninspected"] == r["best_uninspected"]
                              for p in POLICIES))
-    return (f"search: {exact}/{len(rows)} proven optimal; best/lower-bound gap median "
+    incomplete = [(r["seed"], p) for r in rows for p in POLICIES
+                  if not r["policies"][p].get("complete", True)]
+    note = (f"policy runs that did not complete (stopped at the scenario's duration): "
+            f"{len(incomplete)} {incomplete[:8]}\n")
+    return note + (f"search: {exact}/{len(rows)} proven optimal; best/lower-bound gap median "
             f"{statistics.median(gap):.3f}, worst {max(gap):.3f}; the search beat every policy "
             f"in {improved}/{len(rows)}; median search time "
             f"{statistics.median(r['search_s'] for r in rows):.1f} s, leaves "
@@ -185,7 +190,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--agreement-seeds", type=int, default=2)
     ap.add_argument("--speedup", type=float, default=10.0)
     ap.add_argument("--json", type=Path, default=None, help="write every row here")
+    ap.add_argument("--table-from", type=Path, nargs="+", default=None,
+                    help="print the table of saved --json rows (later files replace rows "
+                         "of the same seed and team size)")
     args = ap.parse_args(argv)
+    if args.table_from:
+        merged: dict[tuple[int, int], dict[str, Any]] = {}
+        for f in args.table_from:
+            for row in json.loads(f.read_text(encoding="utf-8")):
+                merged[(row["seed"], row["uavs"])] = row
+        rows = sorted(merged.values(), key=lambda r: (r["seed"], r["uavs"]))
+        print(f"{len(rows)} scenarios from {', '.join(map(str, args.table_from))}")
+        print(_table(rows, all(r["exact"] for r in rows)))
+        print(_search_summary(rows))
+        return 0
     if args.validate:
         _validate()
         return 0
