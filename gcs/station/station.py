@@ -175,8 +175,10 @@ class Station:
         for q in list(self._subscribers):
             try:
                 q.put_nowait(ev)
-            except asyncio.QueueFull:
+            except asyncio.QueueFull:  # too far behind: its iterator ends (it can page events)
                 self._subscribers.remove(q)
+                q.get_nowait()
+                q.put_nowait(None)
 
     # ---- MissionFacade: reads --------------------------------------------------------------
 

@@ -111,3 +111,22 @@ async def test_commands_and_subscription(station) -> None:  # type: ignore[no-un
     assert station.snapshot().convoy.holding
     await station.command(CommandKind.RETURN_ALL)
     assert all(u.role.value == "returning-to-launch" for u in station.snapshot().uavs)
+
+
+async def test_a_subscriber_that_falls_behind_is_ended(station) -> None:  # type: ignore[no-untyped-def]
+    from gcs.station import station as station_module
+
+    station_module.SUBSCRIBER_BACKLOG = 3
+    try:
+        sub = station.subscribe()
+        first = asyncio.ensure_future(sub.__anext__())
+        await asyncio.sleep(0)
+        for i in range(6):  # nobody reads: the backlog overflows
+            await station.report_threat(EnuPoint(10 + i, 10))
+        got = [await first]
+        async for ev in sub:
+            got.append(ev)
+        assert 1 <= len(got) <= 4  # it ended instead of hanging
+        assert len(station.events(EventKind.THREAT_REPORTED)) == 6  # all still in the store
+    finally:
+        station_module.SUBSCRIBER_BACKLOG = 1000
