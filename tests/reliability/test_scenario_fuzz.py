@@ -11,6 +11,8 @@ from __future__ import annotations
 import contextlib
 import copy
 import math
+import subprocess
+import sys
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -220,3 +222,26 @@ def test_a_failed_load_leaves_nothing_behind(tmp_path: Path) -> None:
     missing = tmp_path / "none.toml"
     with pytest.raises(ScenarioError, match="cannot read"):
         load_scenario(missing)
+
+
+def _gcs_run(tmp_path: Path, data: bytes) -> subprocess.CompletedProcess[str]:
+    path = tmp_path / "bad.toml"
+    path.write_bytes(data)
+    return subprocess.run([sys.executable, "-m", "gcs", "run", str(path), "--out",
+                           str(tmp_path / "out"), "--backend", "fast", "--quiet"],
+                          capture_output=True, text=True, timeout=60)
+
+
+@pytest.mark.parametrize("data", [b"[fleet\n", b"name = 3\n", b"[home]\nlat_deg = nan\n"])
+def test_gcs_run_reports_a_bad_scenario_in_one_line(tmp_path: Path, data: bytes) -> None:
+    done = _gcs_run(tmp_path, data)
+    assert done.returncode == 2
+    assert done.stderr.startswith("gcs: error: ") and done.stderr.count("\n") == 1, done.stderr
+    assert not (tmp_path / "out").exists()  # nothing written before the scenario is whole
+
+
+@pytest.mark.xfail(strict=True, reason="findings.md F2: the message does not name the file")
+def test_gcs_run_reports_a_non_utf8_scenario_in_one_line(tmp_path: Path) -> None:
+    done = _gcs_run(tmp_path, b"name = \"\xff\xfe\"\n")
+    assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
+    assert "bad.toml" in done.stderr, done.stderr  # which file, so the operator can fix it
