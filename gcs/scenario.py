@@ -189,10 +189,17 @@ def parse_scenario(text: str, source: str = "scenario") -> Scenario:
         return Scenario.model_validate(raw)
     except ValidationError as exc:
         first = exc.errors()[0]
-        where = ".".join(str(p) for p in first["loc"]) or "(top level)"
+        where = ".".join(_printable(p) for p in first["loc"]) or "(top level)"
         msg = str(first["msg"]).removeprefix("Value error, ")
         more = "" if exc.error_count() == 1 else f" (and {exc.error_count() - 1} more problems)"
         raise ScenarioError(f"{source}: {where}: {msg}{more}") from exc
+
+
+def _printable(key: object) -> str:
+    """A location part as it reads in one line: a key with control or other non-printable
+    characters (a newline, say) is quoted with escapes, so the error stays one sentence."""
+    text = str(key)
+    return text if text.isprintable() else ascii(text)
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -201,4 +208,8 @@ def load_scenario(path: str | Path) -> Scenario:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise ScenarioError(f"cannot read scenario file {p}: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(
+            f"scenario file {p} is not UTF-8 text (byte {exc.start}); save it as UTF-8"
+        ) from exc
     return parse_scenario(text, source=str(p))

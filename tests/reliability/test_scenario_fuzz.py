@@ -197,8 +197,6 @@ def test_mutated_shipped_scenarios_give_a_scenario_or_a_scenario_error(
     _check(to_toml(doc))
 
 
-@pytest.mark.xfail(strict=True, raises=UnicodeDecodeError,
-                   reason="findings.md F2: a non-UTF-8 file raises UnicodeDecodeError")
 @settings(max_examples=60, deadline=None)
 @given(st.binary(max_size=300))
 def test_arbitrary_bytes_in_a_file_give_a_scenario_error(tmp_path_factory: Any,
@@ -240,7 +238,6 @@ def test_gcs_run_reports_a_bad_scenario_in_one_line(tmp_path: Path, data: bytes)
     assert not (tmp_path / "out").exists()  # nothing written before the scenario is whole
 
 
-@pytest.mark.xfail(strict=True, reason="findings.md F2: the message does not name the file")
 def test_gcs_run_reports_a_non_utf8_scenario_in_one_line(tmp_path: Path) -> None:
     done = _gcs_run(tmp_path, b"name = \"\xff\xfe\"\n")
     assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
