@@ -79,6 +79,8 @@ class UavRecord:
     inspect_until_s: float | None = None
     link_ok: bool = True
     last_seen_s: float | None = None
+    launch_failures: int = 0
+    launch_retry_at_s: float | None = None  # mission time of the next Launch after a failure
 
 
 class Mission:
@@ -192,6 +194,7 @@ class Mission:
         if self._upload_retry:
             self._upload_retry = False
             self._upload_route()
+        safety.retry_launches(self)
         self._launch_progress()
         self._promote_detections()
         self._task_progress()
@@ -339,7 +342,11 @@ class Mission:
                                        start=not driving))
 
     def on_command_failed(self, cmd: VehicleCommand, why: str) -> None:
-        """A vehicle refused or did not finish a command; a failed route upload is retried."""
+        """A vehicle refused or did not finish a command; a failed route upload is retried, a
+        failed launch too (bounded, see :func:`gcs.station.safety.launch_failed`)."""
+        if isinstance(cmd, Launch) and cmd.vehicle_id in self.uavs:
+            safety.launch_failed(self, self.uavs[cmd.vehicle_id], why)
+            return
         retry = isinstance(cmd, UploadMission) and self._upload_failures < MAX_UPLOAD_RETRIES
         self.emit(EventKind.VEHICLE_ERROR,
                   f"{cmd.vehicle_id}: {type(cmd).__name__} failed: {why}"

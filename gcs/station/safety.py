@@ -4,6 +4,9 @@
   down, is ``lost``: out of the protection schedule (the others are re-phased) and out of
   dispatch; its threat goes back to the queue.  When its link comes back it flies back to the
   convoy (``returning``) and rejoins.
+* A UAV whose launch fails (arm or take-off refused, or timed out) is launched again after a
+  back-off in mission time, at most ``MAX_LAUNCH_RETRIES`` times; then it is left out of the team
+  (``standby`` on the ground, or sent home if it is in the air) so the others form without it.
 * A UAV whose integrated fuel reaches ``(1 - fuel_reserve_frac)`` of its capacity returns to
   launch; its threat goes back to the queue.
 
@@ -15,12 +18,15 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from gcs.station.actions import Launch
 from gcs.station.state import EventKind, UavRole
 
 if TYPE_CHECKING:
-    from gcs.station.mission import Mission
+    from gcs.station.mission import Mission, UavRecord
 
 _NOT_FLYING = (UavRole.STANDBY, UavRole.RETURNING_TO_LAUNCH)
+MAX_LAUNCH_RETRIES = 3
+LAUNCH_BACKOFF_S = 2.0  # mission seconds before the first retry; doubled for each further one
 
 
 def check_links(m: Mission) -> None:
@@ -56,3 +62,40 @@ def check_fuel(m: Mission) -> None:
                f"{cfg.fuel_capacity_kg:.3f} kg used) and returns to launch",
                uav_id=uav.uav_id, fuel_used_kg=uav.fuel_used_kg)
         m._send_home(uav, "fuel reserve")
+
+
+def launch_failed(m: Mission, uav: UavRecord, why: str) -> None:
+    """A Launch was refused or timed out: retry it later, or leave the UAV out of the team."""
+    uav.launch_failures += 1
+    attempts = uav.launch_failures
+    if uav.role != UavRole.LAUNCHING:  # it got up anyway, or something else took it over
+        m.emit(EventKind.VEHICLE_ERROR, f"{uav.uav_id}: Launch failed: {why}",
+               vehicle_id=uav.uav_id, command="Launch", retry=False, attempts=attempts)
+        return
+    if attempts <= MAX_LAUNCH_RETRIES:
+        delay_s = LAUNCH_BACKOFF_S * 2 ** (attempts - 1)
+        uav.launch_retry_at_s = m.time_s + delay_s
+        m.emit(EventKind.VEHICLE_ERROR,
+               f"{uav.uav_id}: Launch failed: {why}; retrying in {delay_s:.0f} s "
+               f"(attempt {attempts + 1} of {MAX_LAUNCH_RETRIES + 1})",
+               vehicle_id=uav.uav_id, command="Launch", retry=True, attempts=attempts)
+        return
+    uav.launch_retry_at_s = None
+    m.emit(EventKind.VEHICLE_ERROR,
+           f"{uav.uav_id}: Launch failed: {why}; giving up after {attempts} attempts, it is "
+           "left out of the team and the others form without it",
+           vehicle_id=uav.uav_id, command="Launch", retry=False, attempts=attempts)
+    if uav.tel is not None and uav.tel.in_air:
+        m._send_home(uav, "launch failed")
+    else:
+        m._set_role(uav, UavRole.STANDBY, f"launch failed {attempts} times; out of the team")
+
+
+def retry_launches(m: Mission) -> None:
+    for uav in m.uavs.values():
+        due = uav.launch_retry_at_s
+        if due is None or m.time_s < due:
+            continue
+        uav.launch_retry_at_s = None
+        if uav.role == UavRole.LAUNCHING:  # a failure again comes back to launch_failed
+            m.command(Launch(uav.uav_id, uav.layer_alt_m))

@@ -72,7 +72,6 @@ async def test_a_crashed_vehicle_is_reported_and_the_others_finish(tmp_path: Pat
     _carried_on(summary)
 
 
-@pytest.mark.xfail(strict=True, reason="findings.md F1: a refused launch blocks the team")
 async def test_a_vehicle_that_denies_every_command_is_reported_and_left_out(
     tmp_path: Path,
 ) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import subprocess
@@ -117,3 +118,50 @@ async def test_hold_switches_to_static_orbits_and_resume_drives_on(tmp_path: Pat
     assert max(c[1] for c in held) - min(c[1] for c in held) < 1.0  # it really stopped
     assert run.station.snapshot().phase.value == "complete"
     assert run.station.snapshot().convoy.position.x_m > marks["x_held"] + 100.0
+
+
+async def test_a_refused_launch_is_retried_and_the_uav_joins_when_it_is_accepted(
+    tmp_path: Path,
+) -> None:
+    """uav-2 refuses its first launches (DENIED) and accepts one after ~3 s of mission time:
+    the retries (back-off 2 s, then 4 s) get it up and the team forms with all three."""
+    s = scenario_with("figure12", {"uav_count = 2": "uav_count = 3"})
+    run = build_fast_station(s, tmp_path / "m.sqlite")
+    run.vehicles["uav-2"].deny_commands = True
+
+    def accept_later(m, now_s: float) -> None:  # type: ignore[no-untyped-def]
+        if now_s >= 3.0:
+            run.vehicles["uav-2"].deny_commands = False
+
+    run.station.hooks.append(accept_later)
+    await start_escort(run.station)
+    await run.station.run()
+    errors = [e for e in run.station.events(EventKind.VEHICLE_ERROR)
+              if e.data.get("vehicle_id") == "uav-2"]
+    assert [e.data["retry"] for e in errors] == [True, True]  # refused at t = 0 and t = 2
+    assert errors[0].time_s < 0.25 and 2.0 <= errors[1].time_s - errors[0].time_s <= 2.25
+    teams = [e.data["team"] for e in run.station.events(EventKind.TEAM_FORMED)]
+    assert teams and "uav-2" in teams[0]
+    assert run.station.snapshot().phase.value == "complete"
+
+
+async def test_a_launch_refused_every_time_leaves_the_uav_out_after_bounded_retries(
+    tmp_path: Path,
+) -> None:
+    s = scenario_with("figure12", {"uav_count = 2": "uav_count = 3"})
+    run = build_fast_station(s, tmp_path / "m.sqlite")
+    run.vehicles["uav-2"].deny_commands = True
+    await start_escort(run.station)
+    await run.station.run()
+    errors = [e for e in run.station.events(EventKind.VEHICLE_ERROR)
+              if e.data.get("vehicle_id") == "uav-2"]
+    assert [e.data["retry"] for e in errors] == [True, True, True, False]
+    gaps = [b.time_s - a.time_s for a, b in itertools.pairwise(errors)]
+    for gap, backoff in zip(gaps, (2.0, 4.0, 8.0), strict=True):  # one tick of slack each
+        assert backoff - 1e-6 <= gap <= backoff + 0.25, gaps
+    assert "left out of the team" in errors[-1].message
+    teams = [e.data["team"] for e in run.station.events(EventKind.TEAM_FORMED)]
+    assert teams and all("uav-2" not in t for t in teams)
+    assert teams[0] == ["uav-1", "uav-3"]
+    snap = run.station.snapshot()
+    assert {u.uav_id: u.role for u in snap.uavs}["uav-2"] == UavRole.STANDBY
