@@ -131,13 +131,18 @@ class ThreatPublic(BaseModel):
     keep_out_radius_m: float
 
 
+NOT_FINITE = ("JSON has no infinity or NaN: a number that is not finite (an unreachable or busy "
+              "UAV's cost is infinite) is sent as null")
+MaybeFinite = Annotated[float | None, Field(description=NOT_FINITE)]
+
+
 class UavCostPublic(BaseModel):
     uav_id: str
-    fuel_now: float
-    time_to_clear_s: float
-    time_to_rejoin_s: float
-    projected_fuel_if_chosen: float
-    projected_max_fuel_if_chosen: float
+    fuel_now: MaybeFinite
+    time_to_clear_s: MaybeFinite
+    time_to_rejoin_s: MaybeFinite
+    projected_fuel_if_chosen: MaybeFinite
+    projected_max_fuel_if_chosen: MaybeFinite
     can_reach_in_time: bool
 
 
@@ -156,7 +161,8 @@ class EventPublic(BaseModel):
     time_s: float
     kind: EventKind
     message: str
-    data: dict[str, Any]
+    data: dict[str, Any] = Field(description="what the station logged with the event; a "
+                                 "number in it that is not finite is sent as null")
 
 
 class ProtectionSlotPublic(BaseModel):

@@ -76,6 +76,21 @@ def _finite(x: float | None) -> float | None:
     return None if x is None or not math.isfinite(x) else float(x)
 
 
+def json_safe(value: Any) -> Any:
+    """``value`` with every non-finite float (inf, -inf, NaN) anywhere inside dicts, lists and
+    tuples replaced by ``None``: JSON has no such numbers, and the station's data may hold them
+    (an unreachable UAV's projected cost is infinite).  The one rule for every answer that
+    carries the station's numbers as they are (event data, decision costs).  A new object; the
+    input is not changed."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    return value
+
+
 def uav_view(u: UavState, c: Coords) -> dict[str, Any]:
     return {
         "id": u.uav_id, "kind": str(u.kind.value), "role": u.role.value, "position": _point(c),
@@ -104,24 +119,21 @@ def decision_view(d: Decision) -> dict[str, Any]:
         "id": d.decision_id, "time_s": d.time_s, "threat_id": d.threat_id,
         "chosen_uav_id": d.chosen_uav_id, "policy": d.policy, "reason": d.reason,
         "costs": [{
-            "uav_id": c.uav_id, "fuel_now": c.fuel_now,
-            "time_to_clear_s": _inf_to_big(c.time_to_clear_s),
-            "time_to_rejoin_s": _inf_to_big(c.time_to_rejoin_s),
-            "projected_fuel_if_chosen": _inf_to_big(c.projected_fuel_if_chosen),
-            "projected_max_fuel_if_chosen": _inf_to_big(c.projected_max_fuel_if_chosen),
+            "uav_id": c.uav_id, "fuel_now": _finite(c.fuel_now),
+            "time_to_clear_s": _finite(c.time_to_clear_s),
+            "time_to_rejoin_s": _finite(c.time_to_rejoin_s),
+            "projected_fuel_if_chosen": _finite(c.projected_fuel_if_chosen),
+            "projected_max_fuel_if_chosen": _finite(c.projected_max_fuel_if_chosen),
             "can_reach_in_time": c.can_reach_in_time,
         } for c in d.costs],
     }
 
 
-def _inf_to_big(x: float) -> float:
-    """JSON has no infinity: an unreachable cost is sent as 1e308."""
-    return x if math.isfinite(x) else 1e308
-
-
 def event_view(e: Event, geo: GeoView) -> dict[str, Any]:
-    """An event; a local position in its data (``x_m``, ``y_m``) also as ``lat_deg``/``lon_deg``."""
-    data = e.data
+    """An event; a local position in its data (``x_m``, ``y_m``) also as ``lat_deg``/``lon_deg``;
+    non-finite numbers in the data as ``None`` (:func:`json_safe`: ``GET /api/events`` and the
+    stream both render events here)."""
+    data = json_safe(e.data)
     x, y = data.get("x_m"), data.get("y_m")
     if (isinstance(x, int | float) and isinstance(y, int | float) and "lat_deg" not in data
             and math.isfinite(x) and math.isfinite(y)):

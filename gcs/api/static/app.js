@@ -103,7 +103,8 @@ function el(tag, attrs, ...children) {
   for (const c of children) e.append(c);
   return e;
 }
-const fmt = (x, d = 1) => (x >= 1e300 ? "∞" : Number(x).toFixed(d));
+// a cost the API sends as null is not finite (an unreachable UAV): shown as ∞
+const fmt = (x, d = 1, scale = 1) => (x === null || x === undefined ? "∞" : (Number(x) * scale).toFixed(d));
 
 function renderPanel() {
   const s = state.snapshot;
@@ -154,8 +155,8 @@ function renderRoute(coords) {
 function renderDecision(d) {
   if (!d) return;
   const rows = d.costs.map((c) => el("tr", { class: c.uav_id === d.chosen_uav_id ? "chosen" : "" },
-    el("td", {}, c.uav_id), el("td", {}, fmt(c.fuel_now * 1000, 2)), el("td", {}, fmt(c.time_to_clear_s)),
-    el("td", {}, fmt(c.projected_fuel_if_chosen * 1000, 2)), el("td", {}, fmt(c.projected_max_fuel_if_chosen * 1000, 2)),
+    el("td", {}, c.uav_id), el("td", {}, fmt(c.fuel_now, 2, 1000)), el("td", {}, fmt(c.time_to_clear_s)),
+    el("td", {}, fmt(c.projected_fuel_if_chosen, 2, 1000)), el("td", {}, fmt(c.projected_max_fuel_if_chosen, 2, 1000)),
     el("td", {}, c.can_reach_in_time ? "yes" : "no")));
   $("#decision").className = "";
   $("#decision").replaceChildren(
