@@ -132,9 +132,22 @@ class TelemetryTimes:
         return sum(g > 1.5 * period for g in gaps) / len(gaps)
 
 
-def _lossy(s: Scenario, pct: float) -> list[str]:
+class OneLinePerTick:
+    """A tick hook feeding console lines one per tick: the simulator's console applies only the
+    first of several lines that arrive together (findings.md F7)."""
+
+    def __init__(self, lines: list[str]) -> None:
+        self.lines = list(lines)
+        self.console: list[str] = []
+
+    def __call__(self, m: Mission, now_s: float) -> None:
+        if self.lines:
+            self.console.append(self.lines.pop(0))
+
+
+def _lossy(s: Scenario, pct: float) -> OneLinePerTick:
     n = s.fleet.uav_count + s.convoy.rover_count
-    return [f"loss:{sysid}:{pct:g}:{pct:g}" for sysid in range(1, n + 1)]  # at the first tick
+    return OneLinePerTick([f"loss:{sysid}:{pct:g}:{pct:g}" for sysid in range(1, n + 1)])
 
 
 def _all_handled(summary: dict[str, Any]) -> None:
@@ -151,7 +164,8 @@ async def test_twenty_percent_packet_loss_with_a_spare_uav_keeps_coverage_above_
     never leaves the convoy short: every link loses 20 % both ways for the whole run."""
     s = scenario_with("figure12", {"uav_count = 2": "uav_count = 3"})
     times = TelemetryTimes(monkeypatch)
-    summary = await _fly(s, tmp_path, 10.0, console=_lossy(s, 20))
+    feed = _lossy(s, 20)  # the first ticks, before the launch
+    summary = await _fly(s, tmp_path, 10.0, console=feed.console, extra_hooks=(feed,))
     _all_handled(summary)
     assert summary["links_lost"] == 0
     assert summary["coverage_fraction"] >= 0.95
@@ -173,7 +187,8 @@ async def test_twenty_percent_packet_loss_on_the_shipped_figure12_costs_no_cover
     clean = await run_fast(s, tmp_path / "clean", tmp_path / "clean" / "m.sqlite",
                            check_flyable(s))
     times = TelemetryTimes(monkeypatch)
-    lossy = await _fly(s, tmp_path / "lossy", 10.0, console=_lossy(s, 20))
+    feed = _lossy(s, 20)
+    lossy = await _fly(s, tmp_path / "lossy", 10.0, console=feed.console, extra_hooks=(feed,))
     _all_handled(clean)
     _all_handled(lossy)
     assert lossy["coverage_fraction"] >= clean["coverage_fraction"] - 0.03
