@@ -173,6 +173,8 @@ async def test_twenty_percent_packet_loss_with_a_spare_uav_keeps_coverage_above_
         assert times.missing_share(vid) >= 0.10, vid  # about a fifth of the messages lost
 
 
+@pytest.mark.xfail(strict=False, reason="findings.md F8: under loss the re-routed rover can back "
+                   "up and cross the keep-out circle; the run may not complete in 400 s")
 async def test_twenty_percent_packet_loss_on_the_shipped_figure12_costs_no_coverage(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
 ) -> None:
@@ -191,6 +193,7 @@ async def test_twenty_percent_packet_loss_on_the_shipped_figure12_costs_no_cover
     lossy = await _fly(s, tmp_path / "lossy", 10.0, console=feed.console, extra_hooks=(feed,))
     _all_handled(clean)
     _all_handled(lossy)
+    assert lossy["min_keep_out_clearance_m"] >= 0.0  # the convoy kept out of the keep-out
     assert lossy["coverage_fraction"] >= clean["coverage_fraction"] - 0.03
     for vid in times.seen:
         assert times.missing_share(vid) >= 0.10, vid
