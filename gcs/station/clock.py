@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import asyncio
+import logging
 import time
 from dataclasses import replace
 from typing import Protocol
@@ -18,8 +19,11 @@ from typing import Protocol
 from gcs.vehicles.base import Telemetry
 from gcs.vehicles.simulated import SimulatedWorld
 
+log = logging.getLogger(__name__)
+
 MAX_EXTRAPOLATION_S = 10.0
 SILENT_FLEET_WALL_S = 1.0
+MAX_CLOCK_STEP_S = 2.0  # mission seconds one snapshot may step beyond wall time x speed-up
 
 
 class MissionClock(Protocol):
@@ -52,7 +56,16 @@ class SimulatedClock:
 
 
 class VehicleClock:
-    """Time from the vehicles' clocks; ticks paced by the wall clock divided by the speed-up."""
+    """Time from the vehicles' clocks; ticks paced by the wall clock divided by the speed-up.
+
+    Each vehicle's clock is aligned to the mission clock at first sight.  No single vehicle can
+    run the mission clock ahead of the wall clock times the speed-up by more than
+    ``MAX_CLOCK_STEP_S`` beyond the furthest it was ahead before (so per wall period at most one
+    period times the speed-up, plus that bound once): a vehicle clock that goes back (a reboot)
+    or jumps ahead further (a corrupt ``time_boot_ms``) is re-anchored, i.e. that vehicle's time
+    goes on from where it was at the wall clock's pace, and the mission clock (and so every
+    other vehicle's link timeout) is not moved by it.
+    """
 
     def __init__(self, period_s: float = 0.1, speedup: float = 1.0) -> None:
         if not speedup > 0:
@@ -60,6 +73,8 @@ class VehicleClock:
         self.period_s = period_s
         self.speedup = speedup
         self._offsets: dict[str, float] = {}
+        # vehicle -> (aligned time, best lead, wall time) of its previous snapshot
+        self._last: dict[str, tuple[float, float, float]] = {}
         self._now: float | None = None
         self._wall_at_now = time.monotonic()
         self._next_wall = time.monotonic()
@@ -76,12 +91,32 @@ class VehicleClock:
         return self._now + min(silent_wall * self.speedup, cap)
 
     def observe(self, tel: Telemetry) -> Telemetry:
-        if tel.vehicle_id not in self._offsets:
-            self._offsets[tel.vehicle_id] = 0.0 if self._now is None else tel.time_s - self._now
-        aligned = tel.time_s - self._offsets[tel.vehicle_id]
+        vid = tel.vehicle_id
+        wall = time.monotonic()
+        if vid not in self._offsets:
+            self._offsets[vid] = 0.0 if self._now is None else tel.time_s - self._now
+        aligned = tel.time_s - self._offsets[vid]
+        # lead: how far the vehicle's clock is ahead of the wall clock's pace; a late message
+        # only lowers it, a clock running at the speed-up keeps it, a jump raises it
+        lead = aligned - wall * self.speedup
+        last = self._last.get(vid)
+        if last is not None:
+            last_aligned, best_lead, last_wall = last
+            if aligned < last_aligned or lead > best_lead + MAX_CLOCK_STEP_S:
+                paced = max(last_aligned, min(last_aligned + (wall - last_wall) * self.speedup,
+                                              best_lead + wall * self.speedup))
+                log.warning("%s: its clock %s by %.3f s; re-anchored (it does not move the "
+                            "mission clock)", vid,
+                            "went back" if aligned < last_aligned else "jumped ahead",
+                            abs(aligned - paced))
+                aligned = paced
+                self._offsets[vid] = tel.time_s - aligned
+                lead = aligned - wall * self.speedup
+            lead = max(lead, best_lead)
+        self._last[vid] = (aligned, lead, wall)
         if self._now is None or aligned > self._now:
             self._now = aligned
-            self._wall_at_now = time.monotonic()
+            self._wall_at_now = wall
         return tel if aligned == tel.time_s else replace(tel, time_s=aligned)
 
     async def next_tick(self) -> None:

@@ -10,6 +10,14 @@ Sources: GLOBAL_POSITION_INT (position, velocity, heading, and ``time_boot_ms``:
 clock), HEARTBEAT (mode, armed), BATTERY_STATUS (remaining, energy consumed), EXTENDED_SYS_STATE
 (in air), HOME_POSITION, STATUSTEXT (kept to explain refusals), MissionRaw progress, and MAVSDK's
 connection state (link lost 3 s after the last heartbeat).
+
+A GLOBAL_POSITION_INT can pass MAVLink's checks and still be impossible; :class:`PositionGate`
+drops it (the previous snapshot stays; the first drop of each kind is logged at warning):
+latitude and longitude both 0 (ArduPilot before a fix), coordinates out of range or more than
+``MAX_RANGE_M`` from the mission origin, an altitude more than ``MAX_RANGE_M`` from home, and a
+``time_boot_ms`` that goes back or jumps ahead by more than the wall time since the previous
+message allows (at up to ``MAX_SPEEDUP`` times real time, plus ``MAX_CLOCK_STEP_S``).  A clock
+that really restarted (a reboot) is accepted from its second consistent message on.
 """
 
 from __future__ import annotations
@@ -34,6 +42,67 @@ LANDED_IN_AIR_STATES = frozenset({2, 3, 4})  # IN_AIR, TAKEOFF, LANDING
 STATUS_TEXT_KEEP_S = 5.0
 UNKNOWN_MODE = "UNKNOWN"  # before the first heartbeat
 WH_PER_HJ = 100.0 / 3600.0  # BATTERY_STATUS.energy_consumed is in hectojoules
+MAX_RANGE_M = 100_000.0  # horizontally from the mission origin, vertically from home
+MAX_SPEEDUP = 1000.0  # the fastest a simulated vehicle's clock may run against the wall clock
+MAX_CLOCK_STEP_S = 10.0  # vehicle seconds a clock may move ahead beyond that
+M_PER_DEG = 111_320.0
+
+
+class PositionGate:
+    """Decides whether a GLOBAL_POSITION_INT is possible (see the module docstring)."""
+
+    def __init__(self, vehicle_id: str, origin: GeoPoint) -> None:
+        self._vehicle_id = vehicle_id
+        self._origin = origin
+        self._cos_lat0 = math.cos(math.radians(origin.lat_deg))
+        self._last: tuple[int, float] | None = None  # accepted time_boot_ms, wall time
+        self._restart: tuple[int, float] | None = None  # a clock discontinuity to confirm
+        self._warned: set[str] = set()
+
+    def accept(self, f: dict[str, Any], home_alt_m: float | None) -> bool:
+        why = self._impossible_position(f, home_alt_m) or self._clock_step(int(f["time_boot_ms"]))
+        if why is None:
+            return True
+        level = logging.DEBUG if why in self._warned else logging.WARNING
+        self._warned.add(why)
+        logger.log(level, "%s: dropping an impossible GLOBAL_POSITION_INT (%s): %s",
+                   self._vehicle_id, why, {k: f.get(k) for k in ("time_boot_ms", "lat", "lon",
+                                                                  "alt")})
+        return False
+
+    def _impossible_position(self, f: dict[str, Any], home_alt_m: float | None) -> str | None:
+        lat_e7, lon_e7 = int(f["lat"]), int(f["lon"])
+        if lat_e7 == 0 and lon_e7 == 0:
+            return "no position fix (latitude and longitude 0)"
+        if abs(lat_e7) > 900_000_000 or abs(lon_e7) > 1_800_000_000:
+            return "coordinates out of range"
+        d_lon = (lon_e7 / 1e7 - self._origin.lon_deg + 180.0) % 360.0 - 180.0
+        north_m = (lat_e7 / 1e7 - self._origin.lat_deg) * M_PER_DEG
+        east_m = d_lon * M_PER_DEG * self._cos_lat0
+        if math.hypot(north_m, east_m) > MAX_RANGE_M:
+            return f"more than {MAX_RANGE_M / 1000:.0f} km from the mission origin"
+        ref_alt_m = self._origin.alt_m if home_alt_m is None else home_alt_m
+        if abs(int(f["alt"]) / 1000.0 - ref_alt_m) > MAX_RANGE_M:
+            return f"altitude more than {MAX_RANGE_M / 1000:.0f} km from home"
+        return None
+
+    def _clock_step(self, t_ms: int) -> str | None:
+        wall = time.monotonic()
+        if self._last is None or self._consistent(t_ms, wall, self._last):
+            self._last, self._restart = (t_ms, wall), None
+            return None
+        if self._restart is not None and self._consistent(t_ms, wall, self._restart):
+            logger.warning("%s: its clock restarted (time_boot_ms %d after %d): a reboot?",
+                           self._vehicle_id, t_ms, self._last[0])
+            self._last, self._restart = (t_ms, wall), None
+            return None
+        self._restart = (t_ms, wall)
+        return "time_boot_ms went back or jumped ahead"
+
+    @staticmethod
+    def _consistent(t_ms: int, wall: float, last: tuple[int, float]) -> bool:
+        step_s = (t_ms - last[0]) / 1000.0
+        return 0.0 <= step_s <= (wall - last[1]) * MAX_SPEEDUP + MAX_CLOCK_STEP_S
 
 
 class LatestSlot:
@@ -75,6 +144,7 @@ class TelemetryCache:
         self._publish_pending = False
         self._closed = False
         self._gpi: dict[str, Any] | None = None
+        self._gate = PositionGate(vehicle_id, frame.origin)
         self.custom_mode: int | None = None
         self.armed = False
         self.link_ok = True
@@ -123,6 +193,8 @@ class TelemetryCache:
         self.mission_total = int(progress.total)
 
     def _on_position(self, f: dict[str, Any]) -> None:
+        if not self._gate.accept(f, self.home.alt_m if self.home is not None else None):
+            return  # the previous snapshot stays
         self._gpi = f
         self._schedule_publish()
 

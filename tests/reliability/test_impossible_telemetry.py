@@ -61,7 +61,6 @@ def test_a_good_position_converts() -> None:
     assert tel.position.z_m == pytest.approx(30.0, abs=0.5)
 
 
-@pytest.mark.xfail(strict=True, reason="findings.md F4: impossible positions and clocks pass")
 @pytest.mark.parametrize("fields", IMPOSSIBLE, ids=[str(sorted(f)) for f in IMPOSSIBLE])
 def test_an_impossible_position_message_never_becomes_a_snapshot(fields: dict[str, Any]) -> None:
     cache = _cache()
@@ -71,8 +70,6 @@ def test_an_impossible_position_message_never_becomes_a_snapshot(fields: dict[st
     assert tel is None or _possible(tel, good), tel
 
 
-@pytest.mark.xfail(strict=True, reason="findings.md F4: one vehicle's clock jump moves the "
-                                       "mission clock")
 def test_one_vehicles_clock_jump_does_not_move_the_mission_clock() -> None:
     clock = VehicleClock(0.1, 1.0)
 

@@ -195,3 +195,44 @@ def test_launcher_address_lines_give_kind_system_id_and_url() -> None:
     for bad in ("copter sysid x: tcp://a:1", "boat sysid 1: tcp://127.0.0.1:5760", ""):
         with pytest.raises(InputError):
             parse_address_line(bad)
+
+
+def _times_after(cache: TelemetryCache, times_ms: list[int]) -> list[float]:
+    """Feed positions at home with these time_boot_ms; the snapshot time after each."""
+    out = []
+    for t_ms in times_ms:
+        cache.on_message(position_msg(ORIGIN, t_ms))
+        snap = cache._snapshot()
+        out.append(snap.time_s if snap is not None else math.nan)
+    return out
+
+
+async def test_a_one_off_clock_jump_is_dropped_and_a_reboot_is_taken_from_its_second_message(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    cache = make_cache()
+    with caplog.at_level("WARNING", logger="gcs.vehicles.mavsdk_telemetry"):
+        # 2^32 - 1 and 0 each once between good ones: dropped, the clock goes on
+        assert _times_after(cache, [60_000, 60_100, 2**32 - 1, 60_200, 0, 60_300]) == \
+            pytest.approx([60.0, 60.1, 60.1, 60.2, 60.2, 60.3])
+        # a reboot: the clock restarts and counts on; the first message is held, then taken
+        assert _times_after(cache, [1_000, 1_100, 1_200]) == pytest.approx([60.3, 1.1, 1.2])
+    drops = [r for r in caplog.records if "dropping" in r.getMessage()]
+    assert len(drops) == 1  # warned once; the others at debug
+    assert any("restarted" in r.getMessage() for r in caplog.records)
+
+
+async def test_impossible_positions_keep_the_previous_snapshot() -> None:
+    cache = make_cache()
+    far = GeoPoint(ORIGIN.lat_deg + 1.0, ORIGIN.lon_deg, ORIGIN.alt_m)  # 111 km north
+    deep = GeoPoint(ORIGIN.lat_deg, ORIGIN.lon_deg, ORIGIN.alt_m - 100_001.0)
+    near = GeoPoint(ORIGIN.lat_deg + 0.5, ORIGIN.lon_deg, ORIGIN.alt_m + 99_000.0)  # 56 km
+    cache.on_message(position_msg(ORIGIN, 1_000))
+    for i, bad in enumerate((GeoPoint(0.0, 0.0, 0.0), far, deep)):
+        cache.on_message(position_msg(bad, 1_100 + 100 * i))
+        snap = cache._snapshot()
+        assert snap is not None and snap.time_s == pytest.approx(1.0)
+        assert abs(snap.position.x_m) < 0.01 and abs(snap.position.y_m) < 0.01
+    cache.on_message(position_msg(near, 2_000))  # far but possible: taken
+    snap = cache._snapshot()
+    assert snap is not None and 50_000 < snap.position.y_m < 60_000

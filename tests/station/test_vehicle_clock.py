@@ -1,0 +1,78 @@
+"""The flown mission clock: one vehicle's clock that restarts or jumps does not move it."""
+
+from __future__ import annotations
+
+import pytest
+
+from gcs.geo import EnuPoint
+from gcs.station import clock as clock_module
+from gcs.station.clock import MAX_CLOCK_STEP_S, VehicleClock
+from gcs.vehicles.base import Telemetry, VehicleKind
+
+
+def tel(vid: str, t: float) -> Telemetry:
+    return Telemetry(vehicle_id=vid, kind=VehicleKind.COPTER, time_s=t,
+                     position=EnuPoint(0, 0, 10), velocity_enu_m_s=(0, 0, 0), heading_rad=0.0,
+                     armed=True, in_air=True, mode="GUIDED", link_ok=True)
+
+
+class FakeWall:
+    def __init__(self) -> None:
+        self.t = 1000.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+@pytest.fixture
+def wall(monkeypatch: pytest.MonkeyPatch) -> FakeWall:
+    fake = FakeWall()
+    monkeypatch.setattr(clock_module.time, "monotonic", fake)
+    return fake
+
+
+def test_a_rebooted_vehicle_is_re_anchored_and_goes_on_at_the_wall_pace(wall: FakeWall) -> None:
+    clock = VehicleClock(0.1, speedup=10.0)
+    for i in range(20):  # both at 10 Hz of mission time, 10x the wall clock
+        clock.observe(tel("uav-1", 100.0 + 0.1 * i))
+        clock.observe(tel("uav-2", 500.0 + 0.1 * i))
+        wall.t += 0.01
+    assert clock.now_s() == pytest.approx(101.9, abs=0.11)
+    times = []
+    for i in range(5):  # uav-2 reboots: its clock starts again at 0.5 s
+        times.append(clock.observe(tel("uav-2", 0.5 + 0.1 * i)).time_s)
+        clock.observe(tel("uav-1", 102.0 + 0.1 * i))
+        wall.t += 0.01
+    assert times[0] == pytest.approx(102.0, abs=0.11)  # re-anchored where it was
+    assert times == pytest.approx([times[0] + 0.1 * i for i in range(5)])  # then its own pace
+    assert clock.now_s() == pytest.approx(102.5, abs=0.11)
+
+
+def test_a_clock_jump_ahead_does_not_move_the_mission_clock(wall: FakeWall) -> None:
+    clock = VehicleClock(0.1, speedup=1.0)
+    for i in range(10):
+        clock.observe(tel("uav-1", 10.0 + 0.1 * i))
+        clock.observe(tel("uav-2", 10.0 + 0.1 * i))
+        wall.t += 0.1
+    jumped = clock.observe(tel("uav-2", 10.9 + MAX_CLOCK_STEP_S + 5.0)).time_s
+    assert jumped <= 11.0 + 0.1 and clock.now_s() <= 11.0 + 0.2
+    # and it stays re-anchored: its next snapshot follows on
+    wall.t += 0.1
+    assert clock.observe(tel("uav-2", 11.0 + MAX_CLOCK_STEP_S + 5.0)).time_s == \
+        pytest.approx(jumped + 0.1)
+
+
+def test_late_messages_and_a_long_silence_are_not_taken_for_jumps(wall: FakeWall) -> None:
+    clock = VehicleClock(0.1, speedup=10.0)
+    t = 50.0
+    for _ in range(10):
+        assert clock.observe(tel("uav-1", t)).time_s == pytest.approx(t)
+        t += 0.1
+        wall.t += 0.01
+    wall.t += 0.5  # one message delivered 0.5 s of wall (5 s of mission) late ...
+    assert clock.observe(tel("uav-1", t)).time_s == pytest.approx(t)
+    t += 0.1  # ... and the next one on time
+    assert clock.observe(tel("uav-1", t)).time_s == pytest.approx(t)
+    wall.t += 30.0  # silent for 30 s of wall: its clock moved on 300 s
+    t += 300.0
+    assert clock.observe(tel("uav-1", t)).time_s == pytest.approx(t)
