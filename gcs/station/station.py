@@ -2,7 +2,8 @@
 
 :class:`Station` implements :class:`gcs.station.facade.MissionFacade`.  ``await station.run()``
 owns, inside one ``asyncio.TaskGroup``, a telemetry reader and a command worker per vehicle and
-the control loop (one ``Mission.tick`` per clock tick: 10 Hz of mission time).  The same class
+the control loop (one ``Mission.tick`` per clock tick: 10 Hz of mission time; it sends the
+copters' setpoints of each tick itself, in one pass, see ``_send_setpoints``).  The same class
 runs flown (MAVSDK vehicles, :class:`~gcs.station.clock.VehicleClock`) and fast (in-process
 simulated vehicles, :class:`~gcs.station.clock.SimulatedClock`): there is one copy of the rules.
 
@@ -35,7 +36,7 @@ from gcs.station.state import (
     Threat,
 )
 from gcs.station.store import MissionStore
-from gcs.vehicles.base import Vehicle
+from gcs.vehicles.base import Vehicle, VehicleKind
 
 log = logging.getLogger(__name__)
 
@@ -74,6 +75,7 @@ class Station:
         self._setpoints: dict[str, Follow] = {}
         self._queues: dict[str, list[VehicleCommand]] = {v: [] for v in self.vehicles}
         self._wake: dict[str, asyncio.Event] = {v: asyncio.Event() for v in self.vehicles}
+        self._running: dict[str, VehicleCommand] = {}  # what each busy worker is executing
         self.ticks = 0
         self.setpoints_sent: dict[str, int] = dict.fromkeys(self.vehicles, 0)
         if resume:
@@ -107,12 +109,31 @@ class Station:
                     hook(self.mission, now)
                 self._commit()
                 self.ticks += 1
+            await self._send_setpoints()
             if self.stop_when is not None and self.stop_when(self.mission):
                 raise _Finished
 
     async def _read_telemetry(self, vehicle: Vehicle) -> None:
         async for tel in vehicle.telemetry():
             self.mission.on_telemetry(self.clock.observe(tel))
+
+    async def _send_setpoints(self) -> None:
+        """Send this tick's setpoints in one pass: a copter's ``follow()`` does not wait for the
+        vehicle, so every copter gets every tick's setpoint, in the tick that made it.  A vehicle
+        whose worker has a command queued or running, or whose setpoints wait for an answer
+        (planes, rovers), gets its newest setpoint from its worker instead.  A copter still in
+        its take-off's final climb is sent setpoints at once: the mission asks for them only
+        once it is high enough to escort (the take-off then ends at its setpoint's altitude)."""
+        pending, self._setpoints = self._setpoints, {}
+        for vid, cmd in pending.items():
+            vehicle = self.vehicles[vid]
+            running = self._running.get(vid)
+            if (vehicle.kind is VehicleKind.COPTER and not self._queues[vid]
+                    and (running is None or isinstance(running, Launch))):
+                await self._execute(vehicle, cmd)
+            else:
+                self._setpoints[vid] = cmd
+                self._wake[vid].set()
 
     async def _work(self, vid: str, vehicle: Vehicle) -> None:
         wake = self._wake[vid]
@@ -124,7 +145,11 @@ class Station:
                     cmd: VehicleCommand = self._queues[vid].pop(0)
                 else:
                     cmd = self._setpoints.pop(vid)
-                await self._execute(vehicle, cmd)
+                self._running[vid] = cmd
+                try:
+                    await self._execute(vehicle, cmd)
+                finally:
+                    del self._running[vid]
 
     async def _execute(self, vehicle: Vehicle, cmd: VehicleCommand) -> None:
         timeout = SETPOINT_TIMEOUT_S if isinstance(cmd, Follow) else COMMAND_TIMEOUT_S
@@ -166,10 +191,10 @@ class Station:
             if vid not in self._queues:
                 continue
             if isinstance(cmd, Follow):
-                self._setpoints[vid] = cmd
+                self._setpoints[vid] = cmd  # sent by _send_setpoints at the end of the tick
             else:
                 self._queues[vid].append(cmd)
-            self._wake[vid].set()
+                self._wake[vid].set()
 
     def _publish(self, ev: Event) -> None:
         for q in list(self._subscribers):

@@ -17,6 +17,7 @@ import asyncio
 import contextlib
 import functools
 import json
+import logging
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -30,7 +31,7 @@ from mavsdk.plugins.offboard import Offboard, PositionNedYaw, VelocityNedYaw
 from mavsdk.plugins.param import Param, ParamError, ParamResult
 from mavsdk.plugins.telemetry import Telemetry as TelemetryPlugin
 
-from gcs.errors import VehicleTimeout
+from gcs.errors import VehicleError, VehicleTimeout
 from gcs.geo import GeoPoint, LocalFrame
 from gcs.vehicles import mavsdk_errors
 from gcs.vehicles.ardupilot import FirmwareStrategy, MissionItemSpec
@@ -39,6 +40,7 @@ from gcs.vehicles.mavsdk_hub import MavsdkHub
 from gcs.vehicles.mavsdk_telemetry import TelemetryCache
 
 T = TypeVar("T")
+logger = logging.getLogger(__name__)
 
 MAV_CMD_DO_SET_MODE = 176
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1.0
@@ -67,6 +69,8 @@ class MavsdkLink:
         self._cache = cache
         self.ned_origin = LocalFrame(frame.origin)  # the vehicle's LOCAL_NED origin (see connect)
         self.offboard_started = False
+        self._offboard_start: asyncio.Task[None] | None = None
+        self._offboard_error: VehicleError | None = None
         self._closed = False
         self.action = Action(raw_system)
         self.offboard = Offboard(raw_system)
@@ -110,6 +114,8 @@ class MavsdkLink:
 
     def close(self) -> None:
         """Unsubscribe and destroy the plugins (idempotent)."""
+        if self._offboard_start is not None:
+            self._offboard_start.cancel()
         for unsubscribe in self._unsubscribe:
             with contextlib.suppress(Exception):
                 unsubscribe()
@@ -178,6 +184,8 @@ class MavsdkLink:
         await self.call("taking off", action.takeoff)
 
     async def offboard_follow(self, setpoint: PositionVelocitySetpoint, yaw_deg: float) -> None:
+        """Store and send one setpoint (never waits for the vehicle); start offboard beside it
+        when it is not active.  A failed start is raised by the next call."""
         origin = self.ned_origin
         enu = origin.to_enu(self._frame.to_geo(setpoint.position))
         ve, vn, vu = setpoint.velocity_enu_m_s
@@ -190,9 +198,26 @@ class MavsdkLink:
         strategy = self._strategy
         in_guided = self.latest is not None and self.latest.mode == strategy.mode_name(
             strategy.guided_mode)
-        if not (self.offboard_started and in_guided):
-            await self.call("starting offboard (GUIDED)", offboard.start)
+        failed, self._offboard_error = self._offboard_error, None
+        if failed is not None:
+            raise failed
+        if not (self.offboard_started and in_guided) and self._offboard_start is None:
+            # Starting offboard waits for the vehicle's answer: do it beside the setpoints (one
+            # start at a time) so that a setpoint never waits, and a station can send every
+            # UAV's setpoint of a tick in one pass.
+            task = asyncio.get_running_loop().create_task(self._start_offboard())
+            self._offboard_start = task
+
+    async def _start_offboard(self) -> None:
+        try:
+            await self.call("starting offboard (GUIDED)", self.offboard.start)
             self.offboard_started = True
+        except VehicleError as exc:
+            self._offboard_error = exc  # raised by the next setpoint
+        except Exception:  # not MAVSDK's: say so, the next setpoint tries again
+            logger.exception("%s: starting offboard failed", self._vehicle_id)
+        finally:
+            self._offboard_start = None
 
     async def upload_mission_items(self, items: Sequence[MissionItemSpec]) -> None:
         raw_items = [MissionItem(i.seq, i.frame, i.command, i.current, i.autocontinue, i.param1,
