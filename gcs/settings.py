@@ -53,6 +53,10 @@ class Settings(BaseSettings):
     max_body_bytes: int = Field(default=16_384, ge=256, le=10_000_000)
     stream_rate_hz: float = Field(default=10.0, ge=5.0, le=50.0)  # WebSocket snapshots
     reads_need_token: bool | None = None  # None: only when bound to a non-loopback address
+    # load shedding (gcs.api.shedding): past these a request gets 503 + Retry-After at once
+    # (reads first; writes only at twice both limits)
+    max_requests_in_flight: int = Field(default=64, ge=1, le=100_000)
+    max_loop_lag_ms: float = Field(default=25.0, gt=0, le=10_000, allow_inf_nan=False)
 
     @field_validator("connect", "cors_origins", mode="before")
     @classmethod

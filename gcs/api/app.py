@@ -33,7 +33,8 @@ from gcs.api.routes.docs import install_docs
 from gcs.api.runtime import StationRuntime, open_station
 from gcs.api.security import LoopbackHostGuard, SecurityHeaders, dashboard_csp
 from gcs.api.serve_scenario import serve_scenario
-from gcs.api.stream import SnapshotCache
+from gcs.api.shedding import LoadShedder
+from gcs.api.snapshot_cache import SnapshotCache
 from gcs.api.stream import router as stream_router
 from gcs.api.views import GeoView, SnapshotView
 from gcs.errors import GcsError
@@ -70,8 +71,7 @@ def create_app(
             app.state.view = view
             app.state.monitor = runtime
             app.state.source = runtime.source
-            app.state.snapshot_cache = SnapshotCache(
-                station, view, max_age_s=0.5 / settings.stream_rate_hz)
+            app.state.snapshot_cache = SnapshotCache(station, view)
             app.state.station_error = None
             app.state.facade = station
             gc.freeze()  # what exists now lives as long as the server: keep it out of GC passes
@@ -113,7 +113,22 @@ def create_app(
                            allow_methods=["GET", "POST", "PUT", "DELETE"],
                            allow_headers=["Authorization", "Content-Type", "Idempotency-Key"])
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    # outermost: an overloaded server refuses before any other work (gcs.api.shedding)
+    app.add_middleware(LoadShedder, max_in_flight=settings.max_requests_in_flight,
+                       max_loop_lag_s=settings.max_loop_lag_ms / 1000.0,
+                       loop_lag_s=lambda: _loop_lag_s(app), after_write=lambda: _wrote(app))
     return app
+
+
+def _loop_lag_s(app: FastAPI) -> float:
+    runtime: StationRuntime | None = getattr(app.state, "monitor", None)
+    return runtime.lag.recent_lag_s() if runtime is not None else 0.0
+
+
+def _wrote(app: FastAPI) -> None:
+    cache: SnapshotCache | None = getattr(app.state, "snapshot_cache", None)
+    if cache is not None:
+        cache.invalidate()
 
 
 async def _supervise(app: FastAPI, runtime: StationRuntime) -> None:

@@ -1,4 +1,8 @@
-"""FastAPI dependencies, as ``Annotated`` aliases the routes use."""
+"""FastAPI dependencies, as ``Annotated`` aliases the routes use.
+
+All are ``async def`` although none awaits: FastAPI runs a plain ``def`` dependency in a worker
+thread, a thread hop per dependency per request (the profile under load showed it: findings.md
+F6); these are a few attribute reads, cheaper on the event loop itself."""
 
 from __future__ import annotations
 
@@ -14,12 +18,12 @@ from gcs.settings import Settings
 from gcs.station.facade import MissionFacade
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:
     settings: Settings = request.app.state.settings
     return settings
 
 
-def get_facade(request: Request) -> MissionFacade:
+async def get_facade(request: Request) -> MissionFacade:
     facade: MissionFacade | None = getattr(request.app.state, "facade", None)
     if facade is None or getattr(request.app.state, "station_error", None) is not None:
         raise StationUnavailable(
@@ -31,12 +35,12 @@ _bearer = HTTPBearer(auto_error=False, description="the operator token printed b
 Credentials = Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)]
 
 
-def require_write_token(request: Request, credentials: Credentials) -> None:
+async def require_write_token(request: Request, credentials: Credentials) -> None:
     check: TokenCheck = request.app.state.token_check
     check.check(credentials.credentials if credentials else None)
 
 
-def require_read_access(request: Request, credentials: Credentials) -> None:
+async def require_read_access(request: Request, credentials: Credentials) -> None:
     if request.app.state.settings.reads_require_token:
         check: TokenCheck = request.app.state.token_check
         check.check(credentials.credentials if credentials else None)
@@ -48,7 +52,7 @@ WriteAuth = Depends(require_write_token)
 ReadAuth = Depends(require_read_access)
 
 
-def get_view(request: Request) -> SnapshotView:
+async def get_view(request: Request) -> SnapshotView:
     view: SnapshotView = request.app.state.view
     return view
 

@@ -105,6 +105,8 @@ class LoopLagMonitor:
 
     def __init__(self, keep: int = 60_000) -> None:
         self.lags_s: deque[tuple[float, float]] = deque(maxlen=keep)  # (wall time, lag)
+        self._recent = 0.0
+        self._recent_at = -1.0
 
     async def run(self) -> None:
         while True:
@@ -112,6 +114,24 @@ class LoopLagMonitor:
             await asyncio.sleep(self.PERIOD_S)
             now = time.perf_counter()
             self.lags_s.append((now, max(0.0, now - t0 - self.PERIOD_S)))
+
+    def recent_lag_s(self, window_s: float = 0.5) -> float:
+        """The median lag over the last ``window_s``: sustained overload, not one long tick (a
+        single 100 ms stall in half a second leaves it unchanged; a saturated loop, whose every
+        wake-up is late, shows its whole lag).  Recomputed at most once per sleeper period."""
+        now = time.perf_counter()
+        if now - self._recent_at < self.PERIOD_S / 2:
+            return self._recent
+        cut = now - window_s
+        lags = []
+        for at, lag in reversed(self.lags_s):
+            if at < cut:
+                break
+            lags.append(lag)
+        lags.sort()
+        self._recent = lags[len(lags) // 2] if lags else 0.0
+        self._recent_at = now
+        return self._recent
 
     def stats(self, window_s: float | None = None) -> dict[str, float]:
         cut = -1.0 if window_s is None else time.perf_counter() - window_s

@@ -21,13 +21,13 @@ import asyncio
 import contextlib
 import json
 import logging
-import time
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from gcs.api.auth import TokenCheck
 from gcs.api.security import origin_allowed
-from gcs.api.views import SnapshotView, event_view
+from gcs.api.snapshot_cache import SnapshotCache
+from gcs.api.views import event_view
 from gcs.station.facade import MissionFacade
 
 log = logging.getLogger(__name__)
@@ -38,25 +38,6 @@ CLOSE_UNAUTHORIZED = 4401
 CLOSE_TRY_AGAIN = 1013
 CLOSE_FORBIDDEN_ORIGIN = 4403
 QUEUE_SIZE = 256
-
-
-class SnapshotCache:
-    """One serialised snapshot shared by every subscriber within ``max_age_s``."""
-
-    def __init__(self, facade: MissionFacade, view: SnapshotView, max_age_s: float) -> None:
-        self.facade = facade
-        self.view = view
-        self.max_age_s = max_age_s
-        self._at = -1e9
-        self._text = ""
-
-    def message(self) -> str:
-        now = time.monotonic()
-        if now - self._at > self.max_age_s:
-            data = self.view.snapshot(self.facade.snapshot())
-            self._text = json.dumps({"type": "snapshot", "data": data})
-            self._at = now
-        return self._text
 
 
 async def _authorized(ws: WebSocket, check: TokenCheck) -> bool:

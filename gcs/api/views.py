@@ -133,14 +133,26 @@ def event_view(e: Event, geo: GeoView) -> dict[str, Any]:
     """An event; a local position in its data (``x_m``, ``y_m``) also as ``lat_deg``/``lon_deg``;
     non-finite numbers in the data as ``None`` (:func:`json_safe`: ``GET /api/events`` and the
     stream both render events here)."""
-    data = json_safe(e.data)
+    return event_views([e], geo)[0]
+
+
+def _local_xy(data: dict[str, Any]) -> EnuPoint | None:
     x, y = data.get("x_m"), data.get("y_m")
     if (isinstance(x, int | float) and isinstance(y, int | float) and "lat_deg" not in data
             and math.isfinite(x) and math.isfinite(y)):
-        lon, lat, _ = geo.coords([EnuPoint(float(x), float(y))])[0]
-        data = {**data, "lat_deg": lat, "lon_deg": lon}
-    return {"seq": e.seq, "time_s": e.time_s, "kind": e.kind.value, "message": e.message,
-            "data": data}
+        return EnuPoint(float(x), float(y))
+    return None
+
+
+def event_views(events: Sequence[Event], geo: GeoView) -> list[dict[str, Any]]:
+    """:func:`event_view` of many events, their positions converted in one vectorised call
+    (one ``pymap3d`` call per page, not per event)."""
+    datas = [json_safe(e.data) for e in events]
+    at = [(i, p) for i, d in enumerate(datas) if (p := _local_xy(d)) is not None]
+    for (i, _), (lon, lat, _alt) in zip(at, geo.coords([p for _, p in at]), strict=True):
+        datas[i] = {**datas[i], "lat_deg": lat, "lon_deg": lon}
+    return [{"seq": e.seq, "time_s": e.time_s, "kind": e.kind.value, "message": e.message,
+             "data": d} for e, d in zip(events, datas, strict=True)]
 
 
 class SnapshotView:

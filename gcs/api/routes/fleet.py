@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Request, Response
 
 from gcs.api.deps import FacadeDep, ReadAuth, ViewDep
 from gcs.api.errors import NotFound
@@ -13,10 +13,9 @@ router = APIRouter(prefix="/api/fleet", tags=["fleet"], dependencies=[ReadAuth])
 
 
 @router.get("", response_model=list[UavPublic], summary="Every UAV of the fleet")
-async def list_uavs(facade: FacadeDep, view: ViewDep) -> JsonBody:
-    uavs = facade.snapshot().uavs
-    coords = view.geo.coords([u.position for u in uavs])
-    return JsonBody([uav_view(u, c) for u, c in zip(uavs, coords, strict=True)])
+async def list_uavs(facade: FacadeDep, request: Request) -> Response:
+    # the snapshot's UAVs, serialised once per station tick (gcs.api.snapshot_cache)
+    return Response(request.app.state.snapshot_cache.fleet_json(), media_type="application/json")
 
 
 @router.get("/{uav_id}", response_model=UavPublic, summary="One UAV")

@@ -8,7 +8,7 @@ from fastapi import APIRouter, Query
 
 from gcs.api.deps import FacadeDep, ReadAuth, ViewDep
 from gcs.api.schemas import DecisionPublic, EventPublic
-from gcs.api.views import JsonBody, decision_view, event_view
+from gcs.api.views import JsonBody, decision_view, event_views
 from gcs.station.state import EventKind
 
 router = APIRouter(prefix="/api", tags=["log"], dependencies=[ReadAuth])
@@ -32,4 +32,4 @@ async def list_events(facade: FacadeDep, view: ViewDep,
                 limit: Limit = 100) -> JsonBody:
     events = facade.events(kind=kind, since_s=since_s, until_s=until_s, offset=offset,
                            limit=limit)
-    return JsonBody([event_view(e, view.geo) for e in events])
+    return JsonBody(event_views(events, view.geo))

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Query, Request
+from fastapi import APIRouter, Query, Request, Response
 
 from gcs.api.deps import FacadeDep, ReadAuth, SettingsDep, ViewDep, WriteAuth
 from gcs.api.schemas import (
@@ -40,8 +40,10 @@ async def get_mission(facade: FacadeDep, view: ViewDep, settings: SettingsDep,
 @router.get("/snapshot", response_model=SnapshotPublic, dependencies=[ReadAuth],
             summary="Everything at once: fleet, convoy, threats, protection, last decision "
                     "(what the stream sends)")
-async def get_snapshot(facade: FacadeDep, view: ViewDep) -> JsonBody:
-    return JsonBody(view.snapshot(facade.snapshot()))
+async def get_snapshot(facade: FacadeDep, request: Request) -> Response:
+    # the bytes serialised once per station tick, shared by every reader and the stream
+    return Response(request.app.state.snapshot_cache.snapshot_json(),
+                    media_type="application/json")
 
 
 @router.get("/protection", response_model=ProtectionPublic, dependencies=[ReadAuth],
