@@ -20,6 +20,7 @@ import argparse
 import asyncio
 import contextlib
 import logging
+import os
 import pathlib
 import signal
 import sys
@@ -64,27 +65,40 @@ async def _run_faults(world: World, faults: list[Fault]) -> None:
 
 
 def _console(world: World) -> None:
-    """Apply fault lines typed on standard input (ignored when stdin is not readable)."""
+    """Apply fault lines typed on standard input (ignored when stdin is not readable).  The fd
+    is read directly, so several lines that arrive in one write are all applied."""
     loop = asyncio.get_running_loop()
     try:
         fd = sys.stdin.fileno()
     except (OSError, ValueError):
         return
+    pending = bytearray()
 
-    def on_line() -> None:
-        line = sys.stdin.readline()
-        if not line:
+    def on_readable() -> None:
+        try:
+            data = os.read(fd, 65536)
+        except OSError:
+            data = b""
+        if not data:
             loop.remove_reader(fd)
             return
-        if line.strip():
-            try:
-                parse_fault(line).apply(world)
-                print(f"ok: {line.strip()}", file=sys.stderr, flush=True)
-            except ValueError as exc:
-                print(f"sitl: {exc}", file=sys.stderr, flush=True)
+        pending.extend(data)
+        while (end := pending.find(b"\n")) >= 0:
+            line = pending[:end].decode(errors="replace").strip()
+            del pending[: end + 1]
+            if line:
+                _apply_line(world, line)
 
     with contextlib.suppress(OSError, ValueError, NotImplementedError, PermissionError):
-        loop.add_reader(fd, on_line)
+        loop.add_reader(fd, on_readable)
+
+
+def _apply_line(world: World, line: str) -> None:
+    try:
+        parse_fault(line).apply(world)
+        print(f"ok: {line}", file=sys.stderr, flush=True)
+    except ValueError as exc:
+        print(f"sitl: {exc}", file=sys.stderr, flush=True)
 
 
 async def _builtin(args: argparse.Namespace, home: Home, faults: list[Fault]) -> None:

@@ -7,6 +7,7 @@ applies at once)::
     loss:2:20[:5]     drop 20 % of packets to it (and 5 % of those it sends; default the same)
     latency:2:0.3     delay its packets by 0.3 s each way   crash:2       vehicle 2's task ends
     battery:1@120     vehicle 1's battery fails at t = 120 s
+    deny:2            vehicle 2 answers every command DENIED  allow:2   it obeys again
 """
 
 from __future__ import annotations
@@ -22,6 +23,8 @@ _KINDS: dict[str, tuple[int, Callable[[World, int, list[float]], None]]] = {
     "loss": (1, lambda w, s, a: w.set_packet_loss(s, a[0], a[1] if len(a) > 1 else None)),
     "latency": (1, lambda w, s, a: w.set_latency(s, a[0])),
     "crash": (0, lambda w, s, a: w.crash(s)),
+    "deny": (0, lambda w, s, a: w.deny_commands(s, True)),
+    "allow": (0, lambda w, s, a: w.deny_commands(s, False)),
     "battery": (0, lambda w, s, a: w.fail_battery(s)),
 }
 

@@ -10,7 +10,8 @@ that sent to the socket most recently, as ArduPilot's ``udpin`` serial ports do)
 - ``link_up = False`` drops everything in both directions (the vehicle goes silent and deaf);
 - ``loss_in_pct`` / ``loss_out_pct`` drop that share of packets to / from the vehicle (each
   packet independently);
-- ``latency_s`` delays every packet in both directions by that many wall-clock seconds.
+- ``latency_s`` delays every packet in both directions by that many wall-clock seconds;
+- ``deny_commands = True`` makes the vehicle answer every command with DENIED (the link works).
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ class LinkFaults:
     loss_in_pct: float = 0.0
     loss_out_pct: float = 0.0
     latency_s: float = 0.0
+    deny_commands: bool = False  # every COMMAND_LONG / COMMAND_INT is acked DENIED, nothing done
     rng: random.Random = field(default_factory=random.Random, repr=False)
     dropped_in: int = 0
     dropped_out: int = 0

@@ -262,6 +262,10 @@ class SimVehicle:
         self._on_command(msg, Command(msg.command, p, msg.frame, True))
 
     def _on_command(self, msg: mav.MAVLink_message, cmd: Command) -> None:
+        if self.faults.deny_commands:  # the deny-all fault switch: refuse, change nothing
+            self.mav.command_ack_send(cmd.command, mav.MAV_RESULT_DENIED, 0, 0,
+                                      msg.get_srcSystem(), msg.get_srcComponent())
+            return
         common = COMMON_COMMANDS.get(cmd.command)
         try:
             if common is not None:

@@ -14,8 +14,8 @@ asked rather than taking longer steps (``lag_s`` says by how much it fell behind
 :meth:`World.advance` steps it headless, as fast as the machine allows (benchmarks, tests).
 
 Fault switches, per vehicle (by system id): :meth:`drop_link` / :meth:`restore_link`,
-:meth:`set_packet_loss`, :meth:`set_latency`, :meth:`crash` (the vehicle's task ends: it stops
-and its sockets close) and :meth:`fail_battery`.
+:meth:`set_packet_loss`, :meth:`set_latency`, :meth:`deny_commands` (every command DENIED),
+:meth:`crash` (the vehicle's task ends: it stops and its sockets close) and :meth:`fail_battery`.
 """
 
 from __future__ import annotations
@@ -179,6 +179,10 @@ class World:
 
     def set_latency(self, sysid: int, latency_s: float) -> None:
         self.faults(sysid).set_latency(latency_s)
+
+    def deny_commands(self, sysid: int, on: bool = True) -> None:
+        """The vehicle answers every command with DENIED (``on=False``: normal again)."""
+        self.faults(sysid).deny_commands = on
 
     def crash(self, sysid: int) -> None:
         """The vehicle's task ends: it stops being simulated and its sockets close."""

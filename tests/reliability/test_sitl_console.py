@@ -15,7 +15,6 @@ pytestmark = pytest.mark.timeout(60)
 ROUNDS = 6
 
 
-@pytest.mark.xfail(strict=False, reason="findings.md F7: at times only the first line is applied")
 def test_every_line_of_one_write_is_applied() -> None:
     proc = subprocess.Popen(
         [sys.executable, "-m", "sitl", "--vehicles", "copter:2", "--tcp-base-port", "0",
