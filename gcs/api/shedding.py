@@ -14,7 +14,8 @@ middleware) refuses a request *before* it reaches routing when
 with ``503`` problem+json and ``Retry-After``.  Reads are shed first: a write (POST, PUT,
 DELETE) is refused only at twice both limits, and a request that was let in, read or write, is
 always served to the end (an accepted write is persisted and answered, never dropped).
-``/api/health`` is never shed (it is how one sees the overload).
+``/api/health`` is never shed (it is how one sees the overload), nor the WebSocket stream (a
+subscriber costs one shared serialisation per tick, :mod:`gcs.api.snapshot_cache`).
 """
 
 from __future__ import annotations
