@@ -10,6 +10,7 @@ WGS84 and one ``json.dumps``, not N.
 from __future__ import annotations
 
 import json
+import time
 from typing import Any
 
 from gcs.api.views import SnapshotView
@@ -35,7 +36,10 @@ class SnapshotCache:
         self._writes += 1
 
     def _current(self) -> None:
-        key = (int(getattr(self.facade, "ticks", 0)), self._writes)
+        ticks = getattr(self.facade, "ticks", None)  # the Station's tick counter
+        if not isinstance(ticks, int):  # another facade: renew at the control loop's 10 Hz
+            ticks = int(time.monotonic() * 10)
+        key = (ticks, self._writes)
         if key != self._key:
             self._data = self.view.snapshot(self.facade.snapshot())
             self._bytes = {}
