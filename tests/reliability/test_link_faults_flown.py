@@ -162,7 +162,10 @@ async def test_twenty_percent_packet_loss_with_a_spare_uav_keeps_coverage_above_
 ) -> None:
     """figure12 with one UAV above the chapter's minimum (3 for N = 2), so that a dispatch
     never leaves the convoy short: every link loses 20 % both ways for the whole run."""
-    s = scenario_with("figure12", {"uav_count = 2": "uav_count = 3"})
+    # Under loss, launch retries and slow rover mission uploads add a minute or more (F1b,
+    # F8): the run gets 800 s instead of 400 s to complete (the issue asks that it completes).
+    s = scenario_with("figure12", {"uav_count = 2": "uav_count = 3",
+                                   "duration_s = 400.0": "duration_s = 800.0"})
     times = TelemetryTimes(monkeypatch)
     feed = _lossy(s, 20)  # the first ticks, before the launch
     summary = await _fly(s, tmp_path, 10.0, console=feed.console, extra_hooks=(feed,))
