@@ -47,6 +47,7 @@ HEALTH_POLL_S = 0.25
 IDENTIFY_TIMEOUT_S = 3.0  # heartbeats come at 1 Hz
 IDENTIFY_POLL_S = 0.05
 UNIDENTIFIED_AUTOPILOTS = frozenset({Autopilot.UNKNOWN, Autopilot.GENERIC})
+UPLOAD_FINISH_TIMEOUT_S = 10.0
 
 __all__ = ["MavsdkHub", "MavsdkVehicle"]
 
@@ -79,6 +80,7 @@ class MavsdkVehicle:
         self._cache: TelemetryCache | None = None
         self._link: MavsdkLink | None = None
         self._tasks: set[asyncio.Task[None]] = set()
+        self._uploads: set[asyncio.Task[None]] = set()  # mission uploads (shielded, see there)
 
     # --- identity ----------------------------------------------------------------------------
 
@@ -254,8 +256,17 @@ class MavsdkVehicle:
         await strategy.follow(link, setpoint)
 
     async def upload_mission(self, waypoints: Sequence[EnuPoint], speed_m_s: float) -> None:
+        """Replace the mission; on a vehicle driving in AUTO, also point it at the new first
+        waypoint.  The two go together: a caller cancelled in between (a station stopping)
+        does not stop the second (the upload itself goes on in MAVSDK's thread anyway, and a
+        new mission with the old current item would skip waypoints)."""
         strategy, link = self._require_connected()
-        await strategy.upload_mission(link, waypoints, speed_m_s)
+        task = asyncio.get_running_loop().create_task(
+            strategy.upload_mission(link, waypoints, speed_m_s))
+        self._uploads.add(task)
+        task.add_done_callback(self._uploads.discard)
+        task.add_done_callback(_retrieve)
+        await asyncio.shield(task)
 
     async def start_mission(self) -> None:
         strategy, link = self._require_connected()
@@ -278,9 +289,11 @@ class MavsdkVehicle:
         return self._cache.snapshots()
 
     async def aclose(self) -> None:
-        for task in list(self._tasks):
+        if self._uploads:  # let a mission upload that was started finish (bounded)
+            await asyncio.wait(list(self._uploads), timeout=UPLOAD_FINISH_TIMEOUT_S)
+        for task in [*self._tasks, *self._uploads]:
             task.cancel()
-        await asyncio.gather(*self._tasks, return_exceptions=True)
+        await asyncio.gather(*self._tasks, *self._uploads, return_exceptions=True)
         if self._link is not None:
             self._link.close()
         if self._cache is not None:
@@ -290,3 +303,9 @@ class MavsdkVehicle:
         if self._strategy is None or self._link is None:
             raise RuntimeError(f"{self.vehicle_id}: call connect() first")
         return self._strategy, self._link
+
+
+def _retrieve(task: asyncio.Task[None]) -> None:
+    """A shielded upload whose caller was cancelled: its error is logged, not lost."""
+    if not task.cancelled() and (exc := task.exception()) is not None:
+        logger.debug("a mission upload finished with %s", exc)

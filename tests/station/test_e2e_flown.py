@@ -117,10 +117,10 @@ async def test_killed_station_restarted_on_its_database_loses_no_threat(
             (tmp_path / "late.txt").write_text("\n".join(map(str, late_events)))
     assert len(snap.threats) == 16
     assert {t.threat_id for t in snap.threats} >= before
-    # none is left open; the downtime may make one too late to inspect (then the route avoids it)
+    # every threat inspected and cleared, as in an uninterrupted run (the first route re-upload
+    # after the restart re-points the driving rover, so the convoy skips no waypoint)
     diag = ([(u.uav_id, u.role.value, u.in_air, round(u.position.z_m), u.mode)
              for u in snap.uavs], snap.convoy.progress_m, snap.phase.value, late_events)
-    assert not [t.threat_id for t in snap.threats if t.state.is_open], diag
-    assert sum(t.state == ThreatState.CLEARED for t in snap.threats) >= len(before) - 1
+    assert [t.threat_id for t in snap.threats if t.state != ThreatState.CLEARED] == [], diag
     assert snap.phase.value == "complete"
     assert len(resumed) == 1

@@ -245,3 +245,71 @@ async def test_a_vehicle_connects_over_its_udp_address_too() -> None:
             copter = fleet["copter-2"]
             await copter.arm()
             assert (await until(copter, lambda s: s.armed, 3.0)).link_ok
+
+
+
+async def _rover_driving_past_its_first_waypoint(url: str) -> None:
+    async with open_fleet([url], FRAME, timeout_s=20) as fleet:
+        rover = fleet.vehicles[0]
+        route = [EnuPoint(0.0, 30.0), EnuPoint(0.0, 60.0), EnuPoint(0.0, 90.0),
+                 EnuPoint(0.0, 120.0)]
+        await rover.upload_mission(route, speed_m_s=3.0)
+        await rover.arm()
+        await rover.start_mission()
+        # past its first waypoint: the current item is 3 (the second waypoint) or later
+        await until(rover, lambda s: s.mission_item is not None and s.mission_item >= 3
+                    and s.position.y_m > 35.0, 20.0)
+
+
+async def _goes_to_first_of(rover, new_route: list[EnuPoint], here: EnuPoint) -> None:  # type: ignore[no-untyped-def]
+    first = await until(rover, lambda s: s.position.distance_xy_m(new_route[0]) < 3.0
+                        or s.position.y_m > here.y_m + 10.0, 15.0)
+    assert first.position.distance_xy_m(new_route[0]) < 3.0, first.position  # not skipped
+    assert first.mode == "AUTO"
+
+
+async def test_a_fresh_driver_re_routes_a_rover_already_driving_its_mission() -> None:
+    """A restarted station (new hub, new connection) replaces the mission of a rover that is
+    driving in AUTO: the rover goes to the new mission's first waypoint (it must not skip it)."""
+    async with sim_world("rover:1", speedup=10.0) as world:
+        url = parse_address_line(world.address_lines()[0]).url
+        await _rover_driving_past_its_first_waypoint(url)
+        async with open_fleet([url], FRAME, timeout_s=20) as fleet:  # the restarted station
+            rover = fleet.vehicles[0]
+            assert rover.latest is not None and rover.latest.mode == "AUTO"
+            here = rover.latest.position
+            new_route = [EnuPoint(-30.0, here.y_m), EnuPoint(-30.0, here.y_m + 40.0)]
+            await rover.upload_mission(new_route, speed_m_s=4.0)
+            await _goes_to_first_of(rover, new_route, here)
+
+
+async def test_a_re_upload_whose_caller_is_cancelled_still_re_points_the_rover(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """What a station stopped mid-command does (a restarted station's first run ends as soon as
+    every vehicle reported): the caller is cancelled while the upload is in MAVSDK's hands.
+    The new mission must not be left with the old current item (the rover would skip)."""
+    from gcs.vehicles.mavsdk_link import MavsdkLink
+
+    uploading = asyncio.Event()
+    inner = MavsdkLink.upload_mission_items
+
+    async def upload_items(self, items):  # type: ignore[no-untyped-def]
+        uploading.set()
+        await inner(self, items)
+
+    monkeypatch.setattr(MavsdkLink, "upload_mission_items", upload_items)
+    async with sim_world("rover:1", speedup=10.0) as world:
+        url = parse_address_line(world.address_lines()[0]).url
+        await _rover_driving_past_its_first_waypoint(url)
+        async with open_fleet([url], FRAME, timeout_s=20) as fleet:
+            rover = fleet.vehicles[0]
+            here = rover.latest.position
+            new_route = [EnuPoint(-30.0, here.y_m), EnuPoint(-30.0, here.y_m + 40.0)]
+            uploading.clear()
+            caller = asyncio.ensure_future(rover.upload_mission(new_route, speed_m_s=4.0))
+            await asyncio.wait_for(uploading.wait(), 5.0)
+            caller.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await caller
+            await _goes_to_first_of(rover, new_route, here)
