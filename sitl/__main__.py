@@ -34,21 +34,33 @@ log = logging.getLogger("sitl")
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="sitl", description="ArduPilot-compatible simulated fleet.")
+    p = argparse.ArgumentParser(
+        prog="sitl",
+        description="ArduPilot-compatible simulated fleet: prints each vehicle's type, system id "
+        "and MAVLink addresses (instance I: sysid I+1, TCP 5760+10*I, UDP 14550+10*I).",
+        epilog="Faults (also typed on stdin while running): drop:K restore:K loss:K:IN[:OUT] "
+        "latency:K:SECONDS crash:K battery:K deny:K allow:K, each with an optional @T "
+        "(simulated seconds). --backend ardupilot finds arducopter/arduplane/ardurover in "
+        "$ARDUPILOT_SITL_BIN or on PATH; real SITL binds its TCP ports on all interfaces.",
+    )
     p.add_argument("--vehicles", required=True, help="e.g. copter:3,rover:1,plane:2")
     p.add_argument("--home", default=DEFAULT_HOME.as_arg(), help="LAT,LON,ALT,HEADING")
     p.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per second")
-    p.add_argument("--backend", choices=("builtin", "ardupilot"), default="builtin")
-    p.add_argument("--tcp-base-port", type=int, default=TCP_BASE_PORT)
-    p.add_argument("--udp-base-port", type=int, default=UDP_BASE_PORT)
+    p.add_argument("--backend", choices=("builtin", "ardupilot"), default="builtin",
+                   help="builtin simulator (default) or real ArduPilot SITL binaries")
+    p.add_argument("--tcp-base-port", type=int, default=TCP_BASE_PORT,
+                   help=f"TCP port of instance 0 (default {TCP_BASE_PORT}; 0: the OS picks)")
+    p.add_argument("--udp-base-port", type=int, default=UDP_BASE_PORT,
+                   help=f"UDP port of instance 0 (default {UDP_BASE_PORT}; 0: the OS picks)")
     p.add_argument("--position-delay", type=float, default=5.0,
                    help="simulated seconds without a position after boot")
     p.add_argument("--no-wait", action="store_true",
                    help="start simulating at once, not at the first client")
-    p.add_argument("--fault", action="append", default=[], metavar="KIND:SYSID[:ARG][@T]")
+    p.add_argument("--fault", action="append", default=[], metavar="KIND:SYSID[:ARG][@T]",
+                   help="inject a fault (repeatable); kinds are listed below")
     p.add_argument("--workdir", type=pathlib.Path, default=None,
                    help="working directories of real SITL instances (ardupilot backend)")
-    p.add_argument("-v", "--verbose", action="store_true")
+    p.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
     return p
 
 
