@@ -377,7 +377,7 @@ class Mission:
     def _protection_update(self) -> None:
         mode = ProtectionMode.MOVING if self.convoy.driving else ProtectionMode.STATIC
         escorts = [u.uav_id for u in self.escorts()]
-        if not escorts or any(u.role == UavRole.LAUNCHING for u in self.uavs.values()):
+        if not escorts or self._waiting_for_launches(len(escorts)):
             return  # the first team forms once every UAV is up (one schedule, no reshuffles)
         changed = self.protection.ensure(self, mode, escorts)
         if changed:
@@ -392,6 +392,22 @@ class Mission:
                 if self.config.start_convoy_when_formed:
                     self.start_convoy()
                 self._set_phase(MissionPhase.ESCORTING)
+
+    def _waiting_for_launches(self, n_escorts: int) -> bool:
+        """Whether protection waits for UAVs still launching.  A UAV on its first launch is
+        waited for; one whose launch failed and is being retried (``launch_failures > 0``, with
+        a back-off of seconds to a minute) is not, once the UAVs already up are the chapter's
+        minimum team for the mode the convoy is to drive in (or a team flies already): it joins
+        the team when it is up, as a UAV back from an inspection does."""
+        launching = [u for u in self.uavs.values() if u.role == UavRole.LAUNCHING]
+        if any(u.launch_failures == 0 for u in launching):
+            return True
+        if not launching or self.protection.schedule is not None:
+            return False  # a team flies already: the retried UAV joins it when it is up
+        driving = self.convoy.driving or (self.config.start_convoy_when_formed
+                                          and not self.convoy.started)
+        mode = ProtectionMode.MOVING if driving else ProtectionMode.STATIC
+        return n_escorts < self.protection.minimum_team(mode)
 
     def _completion(self) -> None:
         if self.phase in (MissionPhase.COMPLETE, MissionPhase.IDLE):

@@ -3,7 +3,10 @@
 The MAVSDK driver (:mod:`gcs.vehicles.mavsdk_driver`) owns the connection, the telemetry and the
 error translation; everything that differs between ArduCopter, ArduPlane and ArduRover lives here:
 
-- **ArduCopter**: take-off with MAVSDK's ``takeoff()`` (GUIDED + NAV_TAKEOFF) to a set altitude;
+- **ArduCopter**: GUIDED before arming, then NAV_TAKEOFF to a set altitude right after the arm
+  (an armed copter left on the ground disarms itself after DISARM_DELAY, 10 s: one second of
+  wall time at a 10x speed-up, and every command a lossy link drops costs a resend); a take-off
+  refused because an earlier copy already got through (the copter climbs) counts as done;
   follows offboard position+velocity setpoints (MAVSDK maps GUIDED to its Offboard mode; one
   setpoint is sent before offboard is started); a loiter setpoint becomes a circle-tracking
   position+velocity setpoint; hold is BRAKE (17); RTL is 6.
@@ -40,6 +43,7 @@ from gcs.vehicles.base import (
 
 # MAVLink numbers used below (common.xml).
 MAV_CMD_NAV_WAYPOINT = 16
+MAV_CMD_NAV_TAKEOFF = 22
 MAV_CMD_DO_CHANGE_SPEED = 178
 MAV_CMD_DO_REPOSITION = 192
 MAV_FRAME_GLOBAL = 0  # in COMMAND_INT / MISSION_ITEM_INT: lat/lon * 1e7, altitude AMSL
@@ -51,6 +55,7 @@ SPEED_TYPE_GROUNDSPEED = 1.0
 FIRST_WAYPOINT_SEQ = 2  # 0 is home, 1 the speed
 MAX_ARM_BACKOFF_S = 4.0
 ARMED_CONFIRM_TIMEOUT_S = 5.0
+TAKEN_OFF_ABOVE_HOME_M = 0.3  # a copter this far above home after a take-off command climbs
 
 
 @dataclass(frozen=True)
@@ -97,8 +102,6 @@ class FirmwareLink(Protocol):
     async def set_param_float(self, name: str, value: float) -> None: ...
 
     async def arm_once(self) -> None: ...
-
-    async def action_takeoff(self, altitude_m: float) -> None: ...
 
     async def offboard_follow(self, setpoint: PositionVelocitySetpoint, yaw_deg: float) -> None:
         """Send one setpoint; start Offboard (GUIDED) after it if it is not active."""
@@ -170,6 +173,8 @@ class FirmwareStrategy:
                 await link.arm_once()
                 break
             except CommandRejected:
+                if link.latest is not None and link.latest.armed:
+                    break  # the refusal answered a resent copy: the first one armed it
                 if attempt + 1 == self.arm_attempts:
                     raise
                 await asyncio.sleep(min(MAX_ARM_BACKOFF_S, self.arm_backoff_s * 2**attempt))
@@ -249,6 +254,12 @@ class FirmwareStrategy:
                               f"climbing to {altitude_m:g} m")
 
 
+def _taking_off(link: FirmwareLink) -> bool:
+    snap = link.latest
+    return snap is not None and snap.armed and (
+        snap.in_air or altitude_above_home_m(link, snap) > TAKEN_OFF_ABOVE_HOME_M)
+
+
 def _same_reposition(
     a: tuple[float, float, float, float, float | None],
     b: tuple[float, float, float, float, float | None],
@@ -267,8 +278,26 @@ class ArduCopter(FirmwareStrategy):
     loiter_speed_m_s = 5.0  # default speed on a loiter circle when none is given
     loiter_lead_rad = 0.15  # how far ahead on the circle the position setpoint is placed
 
+    async def arm(self, link: FirmwareLink) -> None:
+        """GUIDED first (ArduCopter arms in GUIDED once it has a position), then arm: so that
+        only the take-off itself is left between arming and leaving the ground."""
+        snap = link.latest
+        if not (snap is not None and snap.armed) and not (
+            snap is not None and snap.mode == self.mode_name(self.guided_mode)
+        ):
+            await link.set_mode(self.guided_mode, "switching to GUIDED for the take-off")
+        await super().arm(link)
+
     async def takeoff(self, link: FirmwareLink, altitude_m: float, timeout_s: float) -> None:
-        await link.action_takeoff(altitude_m)
+        try:
+            await link.command_long(MAV_CMD_NAV_TAKEOFF,
+                                    (0.0, 0.0, 0.0, math.nan, 0.0, 0.0, altitude_m),
+                                    f"taking off to {altitude_m:g} m")
+        except CommandRejected:
+            # ArduCopter refuses NAV_TAKEOFF once it flies, so a resent copy (its first answer
+            # lost) is refused while the first one is being carried out.
+            if not _taking_off(link):
+                raise
         await self.wait_altitude(link, altitude_m, timeout_s)
 
     async def follow(self, link: FirmwareLink, setpoint: Setpoint) -> None:

@@ -177,12 +177,6 @@ class MavsdkLink:
     async def arm_once(self) -> None:
         await self.call("arming", self.action.arm)
 
-    async def action_takeoff(self, altitude_m: float) -> None:
-        action = self.action
-        await self.call("setting the take-off altitude", action.set_takeoff_altitude,
-                         float(altitude_m))
-        await self.call("taking off", action.takeoff)
-
     async def offboard_follow(self, setpoint: PositionVelocitySetpoint, yaw_deg: float) -> None:
         """Store and send one setpoint (never waits for the vehicle); start offboard beside it
         when it is not active.  A failed start is raised by the next call."""

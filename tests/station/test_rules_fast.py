@@ -165,3 +165,39 @@ async def test_a_launch_refused_every_time_leaves_the_uav_out_after_bounded_retr
     assert teams[0] == ["uav-1", "uav-3"]
     snap = run.station.snapshot()
     assert {u.uav_id: u.role for u in snap.uavs}["uav-2"] == UavRole.STANDBY
+
+
+async def test_a_uav_whose_launch_is_being_retried_does_not_hold_back_the_team(
+    tmp_path: Path,
+) -> None:
+    """uav-2 refuses its launches for 10 s (retries at 2 and 6 s fail, the one at 14 s gets it
+    up): uav-1 and uav-3 are the chapter's minimum moving team (2), so they form without
+    waiting, as early as a team without failures does, and uav-2 joins them once it is up."""
+    s = scenario_with("figure12", {"uav_count = 2": "uav_count = 3"})
+    (tmp_path / "clean").mkdir()
+    clean = await _run(s, tmp_path / "clean")
+    clean_formed = clean.station.events(EventKind.TEAM_FORMED)[0].time_s
+
+    run = build_fast_station(s, tmp_path / "m.sqlite")
+    run.vehicles["uav-2"].deny_commands = True
+
+    def accept_later(m, now_s: float) -> None:  # type: ignore[no-untyped-def]
+        if now_s >= 10.0:
+            run.vehicles["uav-2"].deny_commands = False
+
+    run.station.hooks.append(accept_later)
+    await start_escort(run.station)
+    await run.station.run()
+    errors = [e for e in run.station.events(EventKind.VEHICLE_ERROR)
+              if e.data.get("vehicle_id") == "uav-2"]
+    assert [e.data["retry"] for e in errors] == [True, True, True]  # t = 0, 2, 6
+    formed = run.station.events(EventKind.TEAM_FORMED)
+    assert formed[0].data["team"] == ["uav-1", "uav-3"]
+    assert formed[0].time_s <= clean_formed + 1.0
+    up = [e.time_s for e in run.station.events(EventKind.ROLE_CHANGED)
+          if e.data["uav_id"] == "uav-2" and e.data["new"] == "escorting"]
+    assert up and up[0] > formed[0].time_s
+    joined = [e for e in run.station.events(EventKind.PROTECTION_REPLANNED, limit=1000)
+              if e.time_s >= up[0] and "uav-2" in e.data["team"]]
+    assert joined and joined[0].time_s - up[0] <= 0.25
+    assert run.station.snapshot().phase.value == "complete"

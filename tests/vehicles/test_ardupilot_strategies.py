@@ -44,6 +44,9 @@ class RecordingLink:
         self.calls: list[tuple] = []
         self.after_mode: dict[int, Telemetry] = {}  # the telemetry the vehicle shows next
         self.arm_refusals = 0  # how many arm requests the vehicle refuses before accepting
+        self.arm_refusal_arms = False  # a refused arm request armed it all the same (a resend)
+        self.refuse: set[int] = set()  # COMMAND_LONG ids the vehicle answers with FAILED
+        self.after_command: dict[int, Telemetry] = {}  # the telemetry after such a command
 
     async def set_mode(self, custom_mode: int, what: str) -> None:
         self.calls.append(("mode", custom_mode))
@@ -52,6 +55,10 @@ class RecordingLink:
 
     async def command_long(self, command: int, params: Sequence[float], what: str) -> None:
         self.calls.append(("long", command, tuple(params)))
+        if command in self.refuse:
+            raise CommandRejected(f"{what} was refused (failed)", vehicle="v")
+        if command in self.after_command:
+            self.latest = self.after_command[command]
 
     async def command_int(self, command: int, params: Sequence[float], point: GeoPoint,
                           what: str) -> None:
@@ -64,14 +71,12 @@ class RecordingLink:
         self.calls.append(("arm",))
         if self.arm_refusals > 0:
             self.arm_refusals -= 1
+            if self.arm_refusal_arms:
+                assert self.latest is not None
+                self.latest = dataclasses.replace(self.latest, armed=True)
             raise CommandRejected("arming was refused (command denied)", vehicle="v")
         assert self.latest is not None
         self.latest = dataclasses.replace(self.latest, armed=True)
-
-    async def action_takeoff(self, altitude_m: float) -> None:
-        self.calls.append(("takeoff", altitude_m))
-        assert self.latest is not None
-        self.latest = dataclasses.replace(self.latest, position=EnuPoint(0, 0, altitude_m))
 
     async def offboard_follow(self, setpoint: PositionVelocitySetpoint, yaw_deg: float) -> None:
         self.calls.append(("offboard", setpoint, yaw_deg))
@@ -109,10 +114,61 @@ def test_mode_numbers_are_arduPilots(strategy, guided, hold, rtl, auto) -> None:
     assert strategy.mode_name(99) == "MODE99"
 
 
-async def test_copter_takes_off_with_mavsdk_takeoff_and_waits_for_altitude() -> None:
+TAKEOFF = ardupilot.MAV_CMD_NAV_TAKEOFF
+
+
+def _climbed(z_m: float) -> Telemetry:
+    return snapshot(VehicleKind.COPTER, "GUIDED", z_m=z_m)
+
+
+async def test_copter_takes_off_with_nav_takeoff_to_the_altitude_and_waits_for_it() -> None:
     link = RecordingLink(snapshot(VehicleKind.COPTER, "GUIDED"))
+    link.after_command[TAKEOFF] = _climbed(12.0)
     await ArduCopter().takeoff(link, 12.0, timeout_s=5)
-    assert link.calls == [("takeoff", 12.0)]
+    assert len(link.calls) == 1
+    kind, command, params = link.calls[0]
+    assert (kind, command, params[6]) == ("long", TAKEOFF, 12.0)
+
+
+async def test_copter_switches_to_guided_before_arming_so_only_the_takeoff_follows_the_arm(
+) -> None:
+    link = RecordingLink(snapshot(VehicleKind.COPTER, "STABILIZE", armed=False))
+    link.after_mode[4] = snapshot(VehicleKind.COPTER, "GUIDED", armed=False)
+    await ArduCopter().arm(link)
+    assert link.calls == [("mode", 4), ("arm",)]
+
+
+async def test_an_armed_copter_or_one_in_guided_is_not_switched_again() -> None:
+    link = RecordingLink(snapshot(VehicleKind.COPTER, "GUIDED", armed=False))
+    await ArduCopter().arm(link)
+    assert link.calls == [("arm",)]
+    armed = RecordingLink(snapshot(VehicleKind.COPTER, "STABILIZE", armed=True))
+    await ArduCopter().arm(armed)
+    assert armed.calls == []
+
+
+async def test_a_refused_resend_of_an_arm_that_got_through_counts_as_armed() -> None:
+    link = RecordingLink(snapshot(VehicleKind.COPTER, "GUIDED", armed=False))
+    link.arm_refusals, link.arm_refusal_arms = 1, True
+    await ArduCopter().arm(link)
+    assert link.calls == [("arm",)]  # no second request, no back-off
+
+
+async def test_a_refused_takeoff_while_the_copter_climbs_counts_as_taken_off() -> None:
+    """A resent NAV_TAKEOFF (its first answer lost) is refused by a copter already climbing."""
+    link = RecordingLink(snapshot(VehicleKind.COPTER, "GUIDED", z_m=3.0))
+    link.refuse.add(TAKEOFF)
+    with pytest.raises(VehicleTimeout):  # it climbs (3 m) but the fake never gets higher
+        await ArduCopter().takeoff(link, 12.0, timeout_s=5)
+    link.latest = _climbed(12.0)
+    await ArduCopter().takeoff(link, 12.0, timeout_s=5)  # refused, climbing: fine
+
+
+async def test_a_refused_takeoff_on_the_ground_is_raised() -> None:
+    link = RecordingLink(snapshot(VehicleKind.COPTER, "GUIDED", armed=False))
+    link.refuse.add(TAKEOFF)
+    with pytest.raises(CommandRejected):
+        await ArduCopter().takeoff(link, 12.0, timeout_s=5)
 
 
 async def test_plane_takes_off_in_takeoff_mode_then_guided() -> None:

@@ -98,7 +98,8 @@ async def test_connect_gives_up_with_a_sentence_when_the_vehicle_never_gets_a_po
 async def test_a_command_the_vehicle_refuses_is_command_rejected() -> None:
     async with sim_fleet("rover:1,copter:1", from_address_lines=True) as (_world, fleet):
         copter = fleet["copter-2"]
-        with pytest.raises(CommandRejected, match=r"copter-2: taking off was refused") as info:
+        refused = r"copter-2: taking off to 5 m was refused"
+        with pytest.raises(CommandRejected, match=refused) as info:
             await copter.takeoff(5.0)  # not armed: ArduCopter refuses NAV_TAKEOFF
         assert str(info.value).endswith("then try again.")
         assert not copter.latest.in_air
