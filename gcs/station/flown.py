@@ -45,14 +45,25 @@ def free_port_base(count: int, stride: int = 10) -> int:
     rng = random.Random()
     for _ in range(50):
         base = rng.randrange(40000, 60000 - stride * count, stride)
-        try:
-            for i in range(count):
-                with socket.socket() as s:
-                    s.bind(("127.0.0.1", base + stride * i))
-        except OSError:
-            continue
-        return base
+        if ports_free([base + stride * i for i in range(count)]):
+            return base
     raise SimulatorError("no free local ports for the simulator; close other simulators")
+
+
+def ports_free(ports: list[int]) -> bool:
+    """Whether the simulator could listen on every one of ``ports`` on 127.0.0.1.
+
+    Probed as the simulator binds them (``SO_REUSEADDR``, as asyncio's servers do), so a port
+    left in TIME_WAIT by an earlier run counts as free, and one somebody listens on does not."""
+    try:
+        for port in ports:
+            with socket.socket() as s:
+                s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+                s.bind(("127.0.0.1", port))
+                s.listen()
+    except OSError:
+        return False
+    return True
 
 
 @dataclass
