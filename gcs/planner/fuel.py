@@ -27,6 +27,7 @@ Two models:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -142,6 +143,43 @@ class DragPolarFuelModel:
         power_w = np.asarray(self.shaft_power_w(speed_m_s, weight_kg, altitude_m))
         kg_per_joule = self.brake_specific_fuel_consumption_kg_per_kwh / 3.6e6
         return _scalar_or_array(np.asarray(kg_per_joule * power_w, dtype=np.float64))
+
+    def rates_kg_s(self, speeds_m_s: Sequence[float], weight_kg: float,
+                   altitudes_m: Sequence[float]) -> list[float]:
+        """:meth:`rate` of each (speed, altitude) pair at one weight, as Python floats: the same
+        operations in the same order (the density's power stays one NumPy call), so the same
+        numbers to the bit, without NumPy's per-call cost on a handful of UAVs."""
+        if len(speeds_m_s) != len(altitudes_m):
+            raise ValueError("speeds_m_s and altitudes_m must have the same length.")
+        for v in speeds_m_s:
+            if not math.isfinite(v):
+                raise ValueError("speed_m_s must be finite.")
+            if v <= 0.0:
+                raise ValueError("speed_m_s must be positive for a fixed-wing drag polar.")
+        if not math.isfinite(weight_kg):
+            raise ValueError("weight_kg must be finite.")
+        if weight_kg <= 0.0:
+            raise ValueError("weight_kg must be positive.")
+        for h in altitudes_m:
+            if not math.isfinite(h):
+                raise ValueError("altitude_m must be finite.")
+            if h < _LOWEST_ALTITUDE_M or h > _TROPOPAUSE_M:
+                raise ValueError("altitude_m must lie in the ISA troposphere, -500 m to 11,000 m.")
+        ratios = np.array([1.0 - _LAPSE_RATE_K_PER_M * h / _SEA_LEVEL_TEMPERATURE_K
+                           for h in altitudes_m], dtype=np.float64)
+        exponent = STANDARD_GRAVITY_M_S2 / (_GAS_CONSTANT_J_KG_K * _LAPSE_RATE_K_PER_M) - 1.0
+        powers: list[float] = (ratios**exponent).tolist()
+        weight_n = weight_kg * STANDARD_GRAVITY_M_S2
+        induced_num = self.induced_drag_factor * (weight_n * weight_n)
+        kg_per_joule = self.brake_specific_fuel_consumption_kg_per_kwh / 3.6e6
+        out: list[float] = []
+        for v, pw in zip(speeds_m_s, powers, strict=True):
+            rho = _SEA_LEVEL_DENSITY_KG_M3 * pw
+            dynamic_pressure_area = 0.5 * rho * (v * v) * self.wing_area_m2
+            drag = (dynamic_pressure_area * self.zero_lift_drag_coefficient
+                    + induced_num / dynamic_pressure_area)
+            out.append(kg_per_joule * (drag * v / self.propulsive_efficiency))
+        return out
 
     def minimum_power_speed_m_s(self, weight_kg: float, altitude_m: float) -> float:
         """Speed of least power (and least fuel rate); Q is strictly increasing above it."""

@@ -208,6 +208,10 @@ class MovingSchedule:
         convoy_speed_m_s: ArrayLike | None = None,
     ) -> ReferenceStates:
         """Reference states at absolute times ``t_s`` for the convoy at (x, y) at those times."""
+        scalars = (t_s, convoy_x_m, convoy_y_m, convoy_heading_rad, convoy_speed_m_s)
+        if all(v is None or isinstance(v, float | int) for v in scalars):
+            return self._reference_at(t_s, convoy_x_m, convoy_y_m,  # type: ignore[arg-type]
+                                      convoy_heading_rad, convoy_speed_m_s)  # type: ignore[arg-type]
         p = self.protection
         t = finite_array("t_s", t_s)
         cx = finite_array("convoy_x_m", convoy_x_m)
@@ -246,6 +250,54 @@ class MovingSchedule:
             t_s=np.broadcast_to(t, shape).astype(np.float64),
             x_m=cx + cos_phi * along - sin_phi * across,
             y_m=cy + sin_phi * along + cos_phi * across,
+            heading_rad=np.arctan2(vy, vx),
+            vx_m_s=vx,
+            vy_m_s=vy,
+            altitude_m=np.asarray(self.altitudes_m, dtype=np.float64),
+        )
+
+    def _reference_at(self, t_s: float, convoy_x_m: float, convoy_y_m: float,
+                      convoy_heading_rad: float | None, convoy_speed_m_s: float | None,
+                      ) -> ReferenceStates:
+        """:meth:`reference` at one time, in scalar arithmetic: the same operations in the same
+        order (``math.sin``/``cos`` equal NumPy's float64 ones; ``arctan2`` stays NumPy's), so
+        the same result to the bit, without NumPy's per-call cost on 0-d arrays (the station
+        samples one time per tick)."""
+        p = self.protection
+        phi = self.convoy_heading_rad if convoy_heading_rad is None else convoy_heading_rad
+        vg = p.convoy_speed_m_s if convoy_speed_m_s is None else convoy_speed_m_s
+        for name, value in (("t_s", t_s), ("convoy_x_m", convoy_x_m), ("convoy_y_m", convoy_y_m),
+                            ("convoy_heading_rad", phi), ("convoy_speed_m_s", vg)):
+            finite(name, value)  # the array path's checks, with its messages
+        t, cx, cy, phi, vg = float(t_s), float(convoy_x_m), float(convoy_y_m), float(phi), float(vg)
+        n = self.n_uavs
+        along, across = [0.0] * n, [0.0] * n
+        rate_along, rate_across = [0.0] * n, [0.0] * n
+        if p.meeting_period_s is not None:
+            beta, big_r, v = p.beta_rad, p.turn_radius_m, p.speed_m_s
+            period = p.meeting_period_s
+            since_start = t - self.start_time_s
+            for k, offset in enumerate(self.meeting_offsets_s):
+                elapsed = since_start - offset
+                turn_index = float(math.floor(elapsed / period))
+                gamma = (elapsed - turn_index * period) * (v / big_r)
+                side = (1.0 if turn_index % 2.0 == 0.0 else -1.0) * float(self.first_turn)
+                rel = gamma - beta
+                along[k] = big_r * (math.sin(beta) + math.sin(rel) - gamma * math.sin(beta) / beta)
+                across[k] = side * big_r * (math.cos(beta) - math.cos(rel))
+                rate_along[k] = v * math.cos(rel) - p.convoy_speed_m_s
+                rate_across[k] = side * v * math.sin(rel)
+        cos_phi, sin_phi = math.cos(phi), math.sin(phi)
+        vx = np.array([cos_phi * ra - sin_phi * rc + vg * cos_phi
+                       for ra, rc in zip(rate_along, rate_across, strict=True)])
+        vy = np.array([sin_phi * ra + cos_phi * rc + vg * sin_phi
+                       for ra, rc in zip(rate_along, rate_across, strict=True)])
+        return ReferenceStates(
+            t_s=np.array(t),
+            x_m=np.array([cx + cos_phi * a - sin_phi * c for a, c in zip(along, across,
+                                                                       strict=True)]),
+            y_m=np.array([cy + sin_phi * a + cos_phi * c for a, c in zip(along, across,
+                                                                       strict=True)]),
             heading_rad=np.arctan2(vy, vx),
             vx_m_s=vx,
             vy_m_s=vy,

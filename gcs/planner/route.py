@@ -14,6 +14,8 @@ Also here:
 
 from __future__ import annotations
 
+import bisect
+import functools
 import math
 from dataclasses import dataclass
 
@@ -81,10 +83,44 @@ class Route:
 
     def heading_at(self, arc_m: npt.ArrayLike) -> FloatArray:
         """Heading (rad CCW from east) of the segment at arc length(s) ``arc_m``."""
+        if isinstance(arc_m, float | int):  # one arc (the station, every tick): scalar path
+            _ax, _ay, dx, dy, _len, _sq, s0 = self._segments
+            k = bisect.bisect_right(self._cumulative, min(max(float(arc_m), 0.0),
+                                                          self.length_m)) - 1
+            k = min(max(k, 0), len(s0) - 1)
+            one: FloatArray = np.arctan2(np.float64(dy[k]), np.float64(dx[k]))
+            return one
         s = np.clip(np.asarray(arc_m, dtype=np.float64), 0.0, self.length_m)
         d = np.diff(self.waypoints_m, axis=0)[self._segment_index(s)]
         out: FloatArray = np.arctan2(d[..., 1], d[..., 0])
         return out
+
+    @functools.cached_property
+    def _cumulative(self) -> list[float]:
+        return list(self.cumulative_m.tolist())
+
+    @functools.cached_property
+    def _segments(self) -> tuple[list[float], ...]:
+        """Per segment, as Python floats computed by NumPy: ax, ay, dx, dy, len, len**2, s0."""
+        seg_len = np.diff(self.cumulative_m)
+        return (self.waypoints_m[:-1, 0].tolist(), self.waypoints_m[:-1, 1].tolist(),
+                np.diff(self.waypoints_m[:, 0]).tolist(), np.diff(self.waypoints_m[:, 1]).tolist(),
+                seg_len.tolist(), (seg_len**2).tolist(), self.cumulative_m[:-1].tolist())
+
+    def _project_one(self, x: float, y: float) -> tuple[float, float]:
+        """:meth:`project` of one point in scalar arithmetic (the same operations, so the same
+        result to the bit; about 10x faster than the array path on a short route)."""
+        ax, ay, dx, dy, seg_len, seg_sq, s0 = self._segments
+        best = -1
+        best_sq = best_t = 0.0
+        for k in range(len(ax)):
+            rx, ry = x - ax[k], y - ay[k]
+            t = min(max((rx * dx[k] + ry * dy[k]) / seg_sq[k], 0.0), 1.0)
+            ex, ey = rx - t * dx[k], ry - t * dy[k]
+            d_sq = ex * ex + ey * ey
+            if best < 0 or d_sq < best_sq:  # the first of equal distances, as np.argmin
+                best, best_sq, best_t = k, d_sq, t
+        return s0[best] + best_t * seg_len[best], math.sqrt(best_sq)
 
     def project(self, points_m: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Closest route point of each point: ``(arc_length_m, distance_m)``, each ``(n,)``.
@@ -92,6 +128,9 @@ class Route:
         Ties (equally close segments) go to the smallest arc length.
         """
         p = _points("points_m", points_m)
+        if p.shape[0] == 1:
+            arc1, dist1 = self._project_one(float(p[0, 0]), float(p[0, 1]))
+            return np.array([arc1]), np.array([dist1])
         ax, ay = self.waypoints_m[:-1, 0], self.waypoints_m[:-1, 1]
         dx, dy = np.diff(self.waypoints_m[:, 0]), np.diff(self.waypoints_m[:, 1])
         seg_len = np.diff(self.cumulative_m)

@@ -66,6 +66,12 @@ class MissionConfig:
         speed.  Altitudes are above home."""
         alt = self.home_alt_amsl_m + np.maximum(altitudes_m, 0.0)
         model: Any = self.fuel_model  # frozen dataclasses: hashable for the cache
+        if isinstance(model, DragPolarFuelModel) and np.ndim(speeds_m_s) == 1:
+            # the same numbers without NumPy's per-call cost (one call per tick, few UAVs)
+            alts = alt.tolist()
+            floors = [_min_power_speed(model, self.uav_mass_kg, round(a)) for a in alts]
+            speeds = np.maximum(speeds_m_s, floors).tolist()
+            return np.array(model.rates_kg_s(speeds, self.uav_mass_kg, alts), dtype=np.float64)
         floor = np.array([_min_power_speed(model, self.uav_mass_kg, round(a)) for a in alt])
         rates = self.fuel_model.rate(np.maximum(speeds_m_s, floor), self.uav_mass_kg, alt)
         return np.asarray(rates, dtype=np.float64).reshape(-1)

@@ -10,6 +10,7 @@ produce new values of these types; the API (:mod:`gcs.api`) reads them through
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from enum import StrEnum
@@ -120,16 +121,29 @@ class Geofence:
         """True if ``point`` is inside the polygon (ray casting; the border counts as inside)."""
         x, y = point.x_m, point.y_m
         inside = False
-        verts = self.vertices
-        for i, a in enumerate(verts):
-            b = verts[i - 1]
-            if _on_segment(a, b, x, y):
+        for ax, ay, bx, by, dx, dy, length_sq in self._edges:
+            # _on_segment inlined (the station asks a few times per UAV per tick)
+            t = 0.0 if length_sq == 0 else ((x - ax) * dx + (y - ay) * dy) / length_sq
+            t = min(max(t, 0.0), 1.0)
+            if math.hypot(ax + t * dx - x, ay + t * dy - y) < 1e-9:
                 return True
-            if (a.y_m > y) != (b.y_m > y):
-                x_cross = a.x_m + (y - a.y_m) * (b.x_m - a.x_m) / (b.y_m - a.y_m)
+            if (ay > y) != (by > y):
+                x_cross = ax + (y - ay) * (bx - ax) / (by - ay)
                 if x < x_cross:
                     inside = not inside
         return inside
+
+    @functools.cached_property
+    def _edges(self) -> list[tuple[float, float, float, float, float, float, float]]:
+        """Each edge ``(a, b)`` of :meth:`contains` (``b`` the vertex before ``a``) with
+        ``b - a`` and its squared length, computed as ``_closest_on_segment`` does."""
+        out = []
+        verts = self.vertices
+        for i, a in enumerate(verts):
+            b = verts[i - 1]
+            dx, dy = b.x_m - a.x_m, b.y_m - a.y_m
+            out.append((a.x_m, a.y_m, b.x_m, b.y_m, dx, dy, dx * dx + dy * dy))
+        return out
 
     def clamp(self, point: EnuPoint) -> EnuPoint:
         """``point`` if inside, else the nearest point on the border; altitude clamped too."""
