@@ -1,7 +1,13 @@
 """The mission protocol of a simulated vehicle, both ways; ArduPilot's rule: item 0 is home.
 
 Upload: MISSION_COUNT -> MISSION_REQUEST_INT per item (re-sent when the station goes quiet) ->
-MISSION_ITEM_INT -> MISSION_ACK.  Download: MISSION_REQUEST_LIST -> MISSION_COUNT ->
+MISSION_ITEM_INT -> MISSION_ACK.  As in ArduPilot's ``MissionItemProtocol``, the timers run on
+the vehicle's own clock (``AP_HAL::millis()``: simulated time, so they scale with a speed-up): an
+unanswered request is re-sent after 1 s, and the upload is cancelled 8 s after the last item
+received (not after it began: a slow upload over a lossy link that still makes progress goes
+on).  The final MISSION_ACK is sent once; an item that arrives after the upload completed is
+ignored, so a station whose copy of that ACK was lost times out although the vehicle has the
+new mission (ArduPilot does the same).  Download: MISSION_REQUEST_LIST -> MISSION_COUNT ->
 MISSION_REQUEST_INT / MISSION_REQUEST -> MISSION_ITEM_INT.  Item 0 of a mission is always the
 vehicle's home: whatever is uploaded there is kept only as a placeholder, and a download returns
 home.  A vehicle with no uploaded mission still has one item (home), as ArduPilot reports.
@@ -13,7 +19,6 @@ from __future__ import annotations
 
 import logging
 import math
-import time
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
@@ -25,8 +30,8 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 MAX_ITEMS = 700
-REQUEST_RETRY_S = 0.5
-UPLOAD_TIMEOUT_S = 8.0
+REQUEST_RETRY_S = 1.0  # vehicle seconds (ArduPilot: 1000 ms plus the link's stream slowdown)
+UPLOAD_TIMEOUT_S = 8.0  # vehicle seconds since the last item received (ArduPilot: 8000 ms)
 SUPPORTED_FRAMES = frozenset({
     mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_GLOBAL_INT,
     mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mav.MAV_FRAME_GLOBAL_TERRAIN_ALT,
@@ -84,8 +89,8 @@ class MissionStore:
         self._upload: list[MissionItem | None] | None = None
         self._upload_type = 0
         self._upload_peer = (0, 0)
-        self._upload_started = 0.0
-        self._last_request = 0.0
+        self._last_received_s = 0.0
+        self._last_request_s = 0.0
 
     @property
     def count(self) -> int:
@@ -118,11 +123,11 @@ class MissionStore:
             return
         self._upload = [None] * msg.count
         self._upload_type, self._upload_peer = mtype, peer
-        self._upload_started = time.monotonic()
+        self._last_received_s = v.now_s
         self._request(v, 0)
 
     def _request(self, v: SimVehicle, seq: int) -> None:
-        self._last_request = time.monotonic()
+        self._last_request_s = v.now_s
         v.mav.mission_request_int_send(*self._upload_peer, seq, self._upload_type)
 
     def _next_missing(self) -> int | None:
@@ -151,6 +156,7 @@ class MissionStore:
             v.mav.mission_ack_send(*self._upload_peer, verdict, mtype)
             return
         self._upload[msg.seq] = item
+        self._last_received_s = v.now_s
         missing = self._next_missing()
         if missing is not None:
             self._request(v, missing)
@@ -174,12 +180,12 @@ class MissionStore:
         """Re-request a missing item when the station went quiet; give up after a while."""
         if self._upload is None:
             return
-        now = time.monotonic()
-        if now - self._upload_started > UPLOAD_TIMEOUT_S:
+        now = v.now_s
+        if now - self._last_received_s > UPLOAD_TIMEOUT_S:
             self._upload = None
             v.mav.mission_ack_send(*self._upload_peer, mav.MAV_MISSION_OPERATION_CANCELLED,
                                    self._upload_type)
-        elif now - self._last_request > REQUEST_RETRY_S:
+        elif now - self._last_request_s > REQUEST_RETRY_S:
             missing = self._next_missing()
             if missing is not None:
                 self._request(v, missing)

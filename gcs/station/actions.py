@@ -46,8 +46,16 @@ class Hold:
 
 
 @dataclass(frozen=True)
+class ResumeMission:
+    """Arm and start the mission a rover has (a parked one, or one held mid-route: from the item
+    its last upload pointed it at)."""
+
+    vehicle_id: str
+
+
+@dataclass(frozen=True)
 class ReturnToLaunch:
     vehicle_id: str
 
 
-VehicleCommand = Launch | Follow | UploadMission | Hold | ReturnToLaunch
+VehicleCommand = Launch | Follow | UploadMission | Hold | ResumeMission | ReturnToLaunch

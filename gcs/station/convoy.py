@@ -13,6 +13,8 @@ from gcs.station.config import MissionConfig
 from gcs.station.state import ConvoyState, Threat
 from gcs.vehicles.base import Telemetry
 
+REROUTE_SAMPLE_M = 1.0  # spacing of the points of the old route checked against the new one
+
 
 def planner_route(points: tuple[EnuPoint, ...]) -> Route | None:
     """The planner's polyline for a route, or None for a single point (a stationary convoy)."""
@@ -28,6 +30,10 @@ class ConvoyTracker:
         self.original_route: tuple[EnuPoint, ...] = tuple(config.route)
         self.route: tuple[EnuPoint, ...] = tuple(config.route)
         self._route = planner_route(self.route)
+        # the route the rovers are known to have (their last confirmed upload); it differs
+        # from ``route`` while a re-route is not yet on them
+        self.driven_route: tuple[EnuPoint, ...] = tuple(config.route)
+        self._safe: tuple[object, float | None] | None = None
         self.started = False
         self.holding = False
         self.arrived = False
@@ -92,6 +98,45 @@ class ConvoyTracker:
         sub = route.sub_route(self.progress_m)
         return tuple(EnuPoint(float(x), float(y)) for x, y in sub.waypoints_m)
 
+    def driven_progress_m(self) -> float:
+        """The convoy's arc length along the route its rovers drive."""
+        driven = planner_route(self.driven_route)
+        if driven is None:
+            return 0.0
+        arc, _ = driven.project([[self.position.x_m, self.position.y_m]])
+        return float(arc[0])
+
+    def safe_arc_m(self, circles: tuple[tuple[float, float, float], ...]) -> float | None:
+        """How far along the route its rovers drive the convoy may go while its planned route is
+        not yet on them: the arc length (on the driven route) of the last point from which a
+        rover could still join the planned route, straight to the planned route's next waypoint,
+        without entering a keep-out circle ``(x_m, y_m, radius_m)``.  None when that holds all
+        the way (or the two routes agree).  Computed once per pair of routes and circles.
+        """
+        key = (self.driven_route, self.route, circles)
+        if self._safe is not None and self._safe[0] == key:
+            return self._safe[1]
+        driven, planned = planner_route(self.driven_route), self._route
+        found: float | None = None
+        if driven is not None and planned is not None and circles and (
+            self.driven_route != self.route
+        ):
+            start = self.driven_progress_m()
+            n = max(2, math.ceil((driven.length_m - start) / REROUTE_SAMPLE_M) + 1)
+            arcs = np.linspace(start, driven.length_m, n)
+            here = driven.point_at(arcs)
+            on_planned, _ = planned.project(here)
+            # the planned route's next waypoint beyond each point's projection onto it
+            nxt = np.searchsorted(planned.cumulative_m, on_planned + 1e-6, side="left")
+            target = planned.waypoints_m[np.minimum(nxt, len(planned.waypoints_m) - 1)]
+            c = np.array(circles, dtype=np.float64).reshape(-1, 3)
+            clear = _segment_clearance_m(here, target, c)
+            bad = np.flatnonzero(clear < 0.0)
+            if bad.size:
+                found = float(arcs[max(0, int(bad[0]) - 1)])
+        self._safe = (key, found)
+        return found
+
     def set_route(self, points: tuple[EnuPoint, ...]) -> None:
         self.route = points
         self._route = planner_route(points)
@@ -128,6 +173,18 @@ class ConvoyTracker:
             holding=self.holding,
             arrived=self.arrived,
         )
+
+
+def _segment_clearance_m(a: np.ndarray, b: np.ndarray, circles: np.ndarray) -> np.ndarray:
+    """Per segment ``a[i]``-``b[i]``: the least (distance to a circle's centre - its radius)."""
+    d = b - a  # (n, 2)
+    seg2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)[:, None]  # (n, 1)
+    rel = circles[None, :, :2] - a[:, None, :]  # (n, k, 2)
+    t = np.clip(np.einsum("ikj,ij->ik", rel, d) / seg2, 0.0, 1.0)  # (n, k)
+    foot = a[:, None, :] + t[..., None] * d[:, None, :]
+    dist = np.hypot(*(circles[None, :, :2] - foot).transpose(2, 0, 1))
+    out: np.ndarray = np.min(dist - circles[None, :, 2], axis=1)
+    return out
 
 
 def point_array(points: tuple[EnuPoint, ...]) -> np.ndarray:

@@ -29,11 +29,12 @@ import numpy as np
 
 from gcs.geo import EnuPoint
 from gcs.station import guidance, operator, safety
-from gcs.station.actions import Hold, Launch, ReturnToLaunch, UploadMission, VehicleCommand
+from gcs.station.actions import Hold, Launch, ReturnToLaunch, VehicleCommand
 from gcs.station.config import MissionConfig
 from gcs.station.convoy import ConvoyTracker
 from gcs.station.dispatching import Dispatcher
 from gcs.station.protection import ProtectionController
+from gcs.station.reroute import RouteUploads
 from gcs.station.state import (
     CommandKind,
     Decision,
@@ -51,7 +52,6 @@ from gcs.vehicles.base import Telemetry
 
 log = logging.getLogger(__name__)
 
-MAX_UPLOAD_RETRIES = 5
 InspectionOracle = Callable[[Threat], bool | None]  # the threat's true nature, or None (live)
 
 
@@ -105,8 +105,7 @@ class Mission:
         self._clamp_warned: dict[str, float] = {}
         self.start_time_s: float | None = None  # mission clock at start-escort
         self._fuel_samples: list[tuple[UavRecord, float, float, float]] = []
-        self._upload_failures = 0
-        self._upload_retry = False
+        self.uploads = RouteUploads()  # the route on the rovers (gcs.station.reroute)
         self.resuming = False  # set by gcs.station.resume until the fleet has reported
 
     # ---- plumbing ----------------------------------------------------------------------------
@@ -191,9 +190,7 @@ class Mission:
         self.convoy.update(self.time_s)
         if self.resuming:
             self._resume_progress()
-        if self._upload_retry:
-            self._upload_retry = False
-            self._upload_route()
+        self.uploads.tick(self)
         safety.retry_launches(self)
         self._launch_progress()
         self._promote_detections()
@@ -327,37 +324,27 @@ class Mission:
         self._save_meta()
 
     def _upload_route(self) -> None:
-        if not self.convoy.started or self.convoy.holding:
-            return
-        waypoints = self.convoy.remaining_route()
-        if not waypoints:
-            return
-        for rid in self.config.rover_ids:
-            tel = self.convoy.latest(rid)
-            driving = tel is not None and tel.armed and tel.mode == "AUTO"
-            # a driving rover goes on from where it is: its first item is the next waypoint,
-            # not the point it is at (which it would "reach" at once and skip past)
-            items = waypoints[1:] if driving and len(waypoints) > 1 else waypoints
-            self.command(UploadMission(rid, items, self.config.convoy_speed_m_s,
-                                       start=not driving))
+        self.uploads.upload(self)
+
+    def on_command_done(self, cmd: VehicleCommand) -> None:
+        """A vehicle carried out a command (the route's uploads and holds care)."""
+        self.uploads.done(self, cmd)
 
     def on_command_failed(self, cmd: VehicleCommand, why: str) -> None:
-        """A vehicle refused or did not finish a command; a failed route upload is retried, a
-        failed launch too (bounded, see :func:`gcs.station.safety.launch_failed`)."""
+        """A vehicle refused or did not finish a command; a failed route upload is retried
+        (see :mod:`gcs.station.reroute`), a failed safety hold too, and a failed launch (bounded,
+        see :func:`gcs.station.safety.launch_failed`)."""
         if isinstance(cmd, Launch) and cmd.vehicle_id in self.uavs:
             safety.launch_failed(self, self.uavs[cmd.vehicle_id], why)
             return
-        retry = isinstance(cmd, UploadMission) and self._upload_failures < MAX_UPLOAD_RETRIES
-        self.emit(EventKind.VEHICLE_ERROR,
-                  f"{cmd.vehicle_id}: {type(cmd).__name__} failed: {why}"
-                  + ("; retrying" if retry else ""),
-                  vehicle_id=cmd.vehicle_id, command=type(cmd).__name__, retry=retry)
-        if retry:
-            self._upload_failures += 1
-            self._upload_retry = True
+        if self.uploads.failed(self, cmd, why):
+            return
+        self.emit(EventKind.VEHICLE_ERROR, f"{cmd.vehicle_id}: {type(cmd).__name__} failed: {why}",
+                  vehicle_id=cmd.vehicle_id, command=type(cmd).__name__, retry=False)
 
     def hold_convoy(self) -> None:
         self.convoy.holding = True
+        self.uploads.operator_hold()
         for rid in self.config.rover_ids:
             self.command(Hold(rid))
         self._set_phase(MissionPhase.HOLDING)

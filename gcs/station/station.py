@@ -21,7 +21,15 @@ from collections.abc import AsyncIterator, Callable, Mapping, Sequence
 
 from gcs.errors import GcsError, InputError, VehicleError
 from gcs.geo import EnuPoint, LocalFrame
-from gcs.station.actions import Follow, Hold, Launch, ReturnToLaunch, UploadMission, VehicleCommand
+from gcs.station.actions import (
+    Follow,
+    Hold,
+    Launch,
+    ResumeMission,
+    ReturnToLaunch,
+    UploadMission,
+    VehicleCommand,
+)
 from gcs.station.clock import MissionClock
 from gcs.station.mission import Mission
 from gcs.station.resume import restore_mission
@@ -76,6 +84,7 @@ class Station:
         self._queues: dict[str, list[VehicleCommand]] = {v: [] for v in self.vehicles}
         self._wake: dict[str, asyncio.Event] = {v: asyncio.Event() for v in self.vehicles}
         self._running: dict[str, VehicleCommand] = {}  # what each busy worker is executing
+        self._side_tasks: set[asyncio.Task[None]] = set()  # holds run beside a busy worker
         self.ticks = 0
         self.setpoints_sent: dict[str, int] = dict.fromkeys(self.vehicles, 0)
         if resume:
@@ -95,6 +104,8 @@ class Station:
         except* _Finished:
             pass
         finally:
+            for task in self._side_tasks:
+                task.cancel()
             for q in self._subscribers:
                 with contextlib.suppress(asyncio.QueueFull):
                     q.put_nowait(None)
@@ -168,6 +179,9 @@ class Station:
                         await vehicle.start_mission()
                 elif isinstance(cmd, Hold):
                     await vehicle.hold()
+                elif isinstance(cmd, ResumeMission):
+                    await vehicle.arm()  # a parked rover is armed first (no-op if it is)
+                    await vehicle.start_mission()
                 elif isinstance(cmd, ReturnToLaunch):
                     await vehicle.return_to_launch()
         except (VehicleError, TimeoutError) as exc:
@@ -177,6 +191,11 @@ class Station:
             async with self._lock:
                 self.mission.on_command_failed(cmd, str(exc) or "timed out")
                 self._commit()
+        else:
+            if not isinstance(cmd, Follow):
+                async with self._lock:
+                    self.mission.on_command_done(cmd)
+                    self._commit()
 
     def _commit(self) -> None:
         """Persist what the mission produced, then publish events and queue commands."""
@@ -192,6 +211,12 @@ class Station:
                 continue
             if isinstance(cmd, Follow):
                 self._setpoints[vid] = cmd  # sent by _send_setpoints at the end of the tick
+            elif isinstance(cmd, Hold) and vid in self._running:
+                # a safety stop does not wait behind a mission upload over a slow link
+                task = asyncio.get_running_loop().create_task(
+                    self._execute(self.vehicles[vid], cmd), name=f"hold-{vid}")
+                self._side_tasks.add(task)
+                task.add_done_callback(self._side_tasks.discard)
             else:
                 self._queues[vid].append(cmd)
                 self._wake[vid].set()

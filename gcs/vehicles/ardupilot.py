@@ -16,8 +16,9 @@ error translation; everything that differs between ArduCopter, ArduPlane and Ard
   changes; a position setpoint is a reposition to that point; hold is LOITER (12); RTL is 11.
   A plane's first arm right after it reports healthy can be refused, so arming retries.
 - **ArduRover**: no take-off; missions through MissionRaw (item 0 is home, a DO_CHANGE_SPEED,
-  then the waypoints) that may be replaced while driving; a position setpoint is a GUIDED
-  reposition; hold is HOLD (4); RTL is 11.
+  then the waypoints) that may be replaced while driving or held mid-route (the rover is then
+  pointed at the first waypoint still ahead of it, :func:`waypoint_ahead`); a position
+  setpoint is a GUIDED reposition; hold is HOLD (4); RTL is 11.
 
 Strategies talk to the vehicle only through :class:`FirmwareLink`, so they are tested against a
 recording fake as well as against the simulator.
@@ -145,6 +146,31 @@ def _e7(deg: float) -> int:
     return round(deg * 1e7)
 
 
+def waypoint_ahead(start: EnuPoint, waypoints: Sequence[EnuPoint], here: EnuPoint) -> int:
+    """Index of the first of ``waypoints`` not yet passed by a vehicle now at ``here`` that was
+    at ``start`` (ahead of which the waypoints begin) when it was given them: ``here`` is
+    projected onto the path ``start`` -> waypoints[0] -> waypoints[1] ... (ties go to the earlier
+    leg), and the waypoint that ends that leg is next (the one after it if ``here`` is on it)."""
+    path = [start, *waypoints]
+    best_leg, best_t, best_d2 = 0, 0.0, math.inf
+    for k in range(len(waypoints)):
+        t, d2 = _foot(path[k], path[k + 1], here)
+        if d2 < best_d2 - 1e-9:
+            best_leg, best_t, best_d2 = k, t, d2
+    if best_t >= 1.0:
+        return min(best_leg + 1, len(waypoints) - 1)
+    return best_leg
+
+
+def _foot(a: EnuPoint, b: EnuPoint, p: EnuPoint) -> tuple[float, float]:
+    """Where ``p`` projects onto the segment a-b: the fraction (0..1) and the squared distance."""
+    dx, dy = b.x_m - a.x_m, b.y_m - a.y_m
+    seg2 = dx * dx + dy * dy
+    t = 0.0 if seg2 == 0 else ((p.x_m - a.x_m) * dx + (p.y_m - a.y_m) * dy) / seg2
+    t = min(1.0, max(0.0, t))
+    return t, (p.x_m - a.x_m - t * dx) ** 2 + (p.y_m - a.y_m - t * dy) ** 2
+
+
 class FirmwareStrategy:
     """The behaviour shared by the ArduPilot firmwares; subclasses override what differs."""
 
@@ -211,16 +237,26 @@ class FirmwareStrategy:
                                   vehicle=link.vehicle_id)
         points = [link.frame.to_geo(w) for w in waypoints]
         items = mission_items(home, points, home.alt_m, speed_m_s, self.mission_speed_type)
-        running = link.latest is not None and link.latest.mode == self.mode_name(self.auto_mode)
+        before = link.latest
         await link.upload_mission_items(items)
-        if running:
-            # Replaced while driving: continue along the new route from its first waypoint.  The
-            # speed item is sent as a command instead: ArduPilot reports the next NAV item as
-            # current after a DO item, so MAVSDK's set_current(1) would never see its answer.
+        if before is None or not before.armed:
+            return  # a mission not yet begun starts at its first item
+        now = link.latest or before
+        if before.mode == self.mode_name(self.auto_mode):
+            # Replaced while driving: the speed item is sent as a command instead: ArduPilot
+            # reports the next NAV item as current after a DO item, so MAVSDK's set_current(1)
+            # would never see its answer.
             await link.command_long(MAV_CMD_DO_CHANGE_SPEED,
                                     (self.mission_speed_type, speed_m_s, -1.0),
                                     f"setting the speed to {speed_m_s:g} m/s")
-            await link.set_current_mission_item(FIRST_WAYPOINT_SEQ)
+        elif before.mode != self.mode_name(self.hold_mode):
+            return
+        # Replaced while driving, or while held mid-mission (ArduPilot keeps the old current
+        # index for a resume): go on from the first waypoint still ahead.  Over a lossy link an
+        # upload takes a while and the vehicle drove on meanwhile, so the route's first waypoint
+        # may lie behind it by then.
+        ahead = waypoint_ahead(before.position, waypoints, now.position)
+        await link.set_current_mission_item(FIRST_WAYPOINT_SEQ + ahead)
 
     async def start_mission(self, link: FirmwareLink) -> None:
         self._last_reposition = None

@@ -262,7 +262,7 @@ def test_circle_setpoint_is_on_the_circle_and_tangent() -> None:
 
 
 async def test_rover_mission_has_home_placeholder_speed_then_waypoints() -> None:
-    link = RecordingLink(snapshot(VehicleKind.ROVER, "HOLD"))
+    link = RecordingLink(snapshot(VehicleKind.ROVER, "HOLD", armed=False))
     waypoints = [EnuPoint(0, 100), EnuPoint(50, 150), EnuPoint(100, 100)]
     await ArduRover().upload_mission(link, waypoints, speed_m_s=3.0)
     [(tag, items)] = link.calls
@@ -288,7 +288,7 @@ async def test_rover_mission_replaced_while_driving_continues_on_the_new_route()
     assert [c[0] for c in link.calls] == ["upload", "long", "current"]
     assert link.calls[1][1:] == (ardupilot.MAV_CMD_DO_CHANGE_SPEED, (1.0, 2.0, -1.0))
     assert link.calls[2][1] == ardupilot.FIRST_WAYPOINT_SEQ
-    link = RecordingLink(snapshot(VehicleKind.ROVER, "HOLD"))
+    link = RecordingLink(snapshot(VehicleKind.ROVER, "HOLD", armed=False))
     await ArduRover().upload_mission(link, [EnuPoint(0, 10)], 2.0)
     assert [c[0] for c in link.calls] == ["upload"]
 
