@@ -136,45 +136,103 @@ def _validate() -> None:
               f"{t2 - t1:.1f} |", flush=True)
 
 
-def _agreement(seeds: list[tuple[int, int]], speedup: float) -> None:
+def _load() -> str:
+    with open("/proc/loadavg", encoding="ascii") as f:
+        return "load average " + ", ".join(f.read().split()[:3])
+
+
+def _gcs_run(path: Path, out: Path, backend: str, speedup: float) -> dict[str, Any]:
+    """One ``gcs run`` of the TOML; what the agreement compares (scenario clock: team formed)."""
+    t0 = time.monotonic()
+    cmd = [sys.executable, "-m", "gcs", "run", str(path), "--out", str(out),
+           "--backend", backend, "--quiet", "--speedup", str(speedup)]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=1800, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"{backend} run failed: {done.stderr.strip()[-300:]}")
+    summary = json.loads((out / "summary.json").read_text())
+    events = [json.loads(x) for x in (out / "events.jsonl").read_text().splitlines()]
+    start = next(e["time_s"] for e in events if e["kind"] == "operator-input")
+    formed = next(e["time_s"] for e in events if e["kind"] == "team-formed")
+    decisions = [e for e in events if e["kind"] == "decision"]
+    return {"summary": summary, "assignments": decision_events(events), "decisions": decisions,
+            "formed_s": formed - start, "t0": formed, "wall_s": time.monotonic() - t0}
+
+
+def _margin(decision: dict[str, Any]) -> float:
+    """How far the chosen UAV's cost is below the next one's (the policy's own cost: P's
+    ``f_i + Q(Va) T_i``, or P1's projected maximum), as a fraction of it."""
+    key = ("projected_fuel_if_chosen" if decision["data"]["policy"] == "P"
+           else "projected_max_fuel_if_chosen")
+    costs = sorted(c[key] for c in decision["data"]["costs"] if c["can_reach_in_time"])
+    return (costs[1] - costs[0]) / costs[0] if len(costs) > 1 and costs[0] > 0 else math.inf
+
+
+def _first_difference(a: dict[str, Any], b: dict[str, Any]) -> str:
+    for i, (x, y) in enumerate(zip(a["assignments"], b["assignments"], strict=False)):
+        if x != y:
+            da, db = a["decisions"][i], b["decisions"][i]
+            return (f"decision {i + 1} at {da['time_s'] - a['t0']:.1f} / "
+                    f"{db['time_s'] - b['t0']:.1f} s after the team formed: {x} / {y}; "
+                    f"cost margin {_margin(da):.2%} / {_margin(db):.2%} "
+                    f"({da['data']['policy']} / {db['data']['policy']})")
+    return f"decision counts {len(a['assignments'])} / {len(b['assignments'])}"
+
+
+def _agreement(seeds: list[tuple[int, int]], speedup: float, repeats: int) -> None:
+    """Each seed's TOML flown by ``gcs run`` once on the fast path and ``repeats`` times with
+    MAVSDK + the built-in simulator; each flown run against the fast one, and the flown runs
+    against each other (how far the flown path agrees with itself)."""
     logging.disable(logging.INFO)
-    print("| seed | UAVs | backend | max fuel (g) | per UAV (g) | decisions | same "
-          "assignments | fuel diff max | wall s |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print(f"{_load()} at the start; speed-up {speedup:g}; scenario clock: since the team formed")
+    print("| seed | UAVs | backend | team formed (s after start) | max fuel (g) | per UAV (g) | "
+          "decisions | same assignments as fast | fuel diff max | wall s |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     root = Path(tempfile.mkdtemp(prefix="bench-agree-"))
+    same_n = fuel_n = flown_n = self_same = self_n = 0
     for seed, uavs in seeds:
         sc = random_scenario(seed, uavs)
         path = root / f"random-{seed}-{uavs}.toml"
         path.write_text(to_toml(sc), encoding="utf-8")
-        res = {}
-        for backend in ("fast", "builtin"):
-            out = root / f"{seed}-{uavs}-{backend}"
-            t0 = time.monotonic()
-            cmd = [sys.executable, "-m", "gcs", "run", str(path), "--out", str(out),
-                   "--backend", backend, "--quiet", "--speedup", str(speedup)]
-            done = subprocess.run(cmd, capture_output=True, text=True, timeout=1800, check=False)
-            if done.returncode != 0:
-                print(f"| {seed} | {uavs} | {backend} | failed: {done.stderr.strip()[-300:]} |")
-                break
-            summary = json.loads((out / "summary.json").read_text())
-            events = [json.loads(x) for x in (out / "events.jsonl").read_text().splitlines()]
-            res[backend] = (summary, decision_events(events), time.monotonic() - t0)
-        if len(res) < 2:
+        try:
+            runs = [("fast", _gcs_run(path, root / f"{seed}-{uavs}-fast", "fast", speedup))]
+            runs += [(f"builtin#{r + 1}", _gcs_run(path, root / f"{seed}-{uavs}-builtin-{r + 1}",
+                                                   "builtin", speedup)) for r in range(repeats)]
+        except (RuntimeError, subprocess.TimeoutExpired) as exc:
+            print(f"| {seed} | {uavs} | failed: {exc} |")
             continue
-        fast_fuel = res["fast"][0]["fuel_used"]
-        for backend, (summary, dec, wall) in res.items():
-            fuel = summary["fuel_used"]
+        fast = runs[0][1]
+        fast_fuel = fast["summary"]["fuel_used"]
+        notes = []
+        for name, run in runs:
+            fuel = run["summary"]["fuel_used"]
             diff = max(abs(fuel[k] - fast_fuel[k]) / fast_fuel[k] for k in fuel)
-            same = dec == res["fast"][1]
+            same = run["assignments"] == fast["assignments"]
             per = ", ".join(f"{fuel[k] * 1e3:.4f}" for k in sorted(fuel))
-            print(f"| {seed} | {uavs} | {backend} | {summary['max_fuel_used'] * 1e3:.4f} | {per} | "
-                  f"{len(dec)} | {same} | {diff:.2%} | {wall:.0f} |", flush=True)
-        if res["fast"][1] != res["builtin"][1]:
-            for i, (a, b) in enumerate(zip(res["fast"][1], res["builtin"][1], strict=False)):
-                if a != b:
-                    print(f"  first difference at decision {i + 1}: fast {a}, builtin {b}")
-                    break
-    print(f"(reports under {root})")
+            print(f"| {seed} | {uavs} | {name} | {run['formed_s']:.1f} | "
+                  f"{run['summary']['max_fuel_used'] * 1e3:.4f} | {per} | "
+                  f"{len(run['assignments'])} | {same} | {diff:.2%} | {run['wall_s']:.0f} |",
+                  flush=True)
+            if name != "fast":
+                flown_n += 1
+                same_n += same
+                fuel_n += diff <= 0.05
+                if not same:
+                    notes.append(f"  fast vs {name}: first difference at "
+                                 f"{_first_difference(fast, run)}")
+        flown = [run for _name, run in runs[1:]]
+        for i in range(len(flown)):
+            for j in range(i + 1, len(flown)):
+                self_n += 1
+                self_same += flown[i]["assignments"] == flown[j]["assignments"]
+                if flown[i]["assignments"] != flown[j]["assignments"]:
+                    notes.append(f"  builtin#{i + 1} vs builtin#{j + 1}: first difference at "
+                                 f"{_first_difference(flown[i], flown[j])}")
+        for line in notes:
+            print(line, flush=True)
+    print(f"flown runs with the fast run's assignments: {same_n}/{flown_n}; fuel within 5%: "
+          f"{fuel_n}/{flown_n}" + (f"; flown pairs of one seed with the same assignments: "
+                                   f"{self_same}/{self_n}" if self_n else ""))
+    print(f"{_load()} at the end (reports under {root})")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -188,6 +246,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--validate", action="store_true", help="B&B against plain exhaustive")
     ap.add_argument("--agreement", action="store_true", help="fast vs MAVSDK + builtin sim")
     ap.add_argument("--agreement-seeds", type=int, default=2)
+    ap.add_argument("--agreement-repeats", type=int, default=1,
+                    help="flown runs per seed (2+: also flown against flown)")
     ap.add_argument("--speedup", type=float, default=10.0)
     ap.add_argument("--json", type=Path, default=None, help="write every row here")
     ap.add_argument("--table-from", type=Path, nargs="+", default=None,
@@ -209,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.agreement:
         seeds = [(args.seed + i, 2 if i % 2 == 0 else 3) for i in range(args.agreement_seeds)]
-        _agreement(seeds, args.speedup)
+        _agreement(seeds, args.speedup, max(1, args.agreement_repeats))
         return 0
     t0 = time.monotonic()
     if args.exact:

@@ -89,7 +89,9 @@ class DispatchModel(_Model):
 
 class ThreatModel(_Model):
     position: Xy
-    appear_s: NonNegative = 0.0  # when it exists (seen once also within D ahead of the convoy)
+    # when it exists, on the scenario clock: seconds since the first team formed and the convoy
+    # set off (gcs.station.scenario_run); it is seen once it also is within D ahead of the convoy
+    appear_s: NonNegative = 0.0
     persistent: bool = False  # its true nature, revealed by an inspection
 
 
@@ -102,7 +104,7 @@ class FaultKind(StrEnum):
 class FaultModel(_Model):
     kind: FaultKind
     vehicle: str  # e.g. "uav-2"
-    at_s: NonNegative
+    at_s: NonNegative  # on the scenario clock, as a threat's appear_s
     duration_s: Positive = 1.0e9
 
 
@@ -114,7 +116,7 @@ class ProtectionModel(_Model):
 class Scenario(_Model):
     name: str = "scenario"
     description: str = ""
-    duration_s: Positive = 600.0  # the run stops at this mission time at the latest
+    duration_s: Positive = 600.0  # the run stops this long after start-escort at the latest
     end_when_route_done: bool = True  # stop once the convoy arrived and no threat is open
     home: HomeModel
     geofence: GeofenceModel

@@ -17,7 +17,7 @@ import numpy as np
 from gcs.planner.route import Route
 from gcs.scenario import Scenario
 
-FORMING_S = 33.0  # the fast path forms a team ~33 s after start-escort (take-off, join)
+FORMING_S = 33.0  # a margin for the take-off and join in the run's duration (start-escort)
 
 
 def random_scenario(
@@ -43,7 +43,7 @@ def random_scenario(
         off = float(rng.uniform(25.0, 90.0)) * (1.0 if rng.random() < 0.5 else -1.0)
         x, y = float(p[0]) - off * math.sin(h), float(p[1]) + off * math.cos(h)
         ahead = float(rng.uniform(110.0, 260.0))
-        appear = max(0.0, FORMING_S + (s - ahead - 10.0) / convoy_speed_m_s)
+        appear = max(0.0, (s - ahead - 10.0) / convoy_speed_m_s)  # on the convoy's clock
         items.append({"position": (round(x, 1), round(y, 1)), "appear_s": round(appear, 1),
                       "persistent": False})
     xs = [p[0] for p in points] + [t["position"][0] for t in items]

@@ -104,6 +104,7 @@ class Mission:
         self._formed_epoch: int | None = None
         self._clamp_warned: dict[str, float] = {}
         self.start_time_s: float | None = None  # mission clock at start-escort
+        self.formed_time_s: float | None = None  # mission clock when the first team formed
         self._fuel_samples: list[tuple[UavRecord, float, float, float]] = []
         self.uploads = RouteUploads()  # the route on the rovers (gcs.station.reroute)
         self.resuming = False  # set by gcs.station.resume until the fleet has reported
@@ -138,6 +139,7 @@ class Mission:
             fuel_used_kg={u.uav_id: u.fuel_used_kg for u in self.uavs.values()},
             threat_counter=self._threat_counter,
             start_time_s=self.start_time_s,
+            formed_time_s=self.formed_time_s,
         )
 
     def _set_role(self, uav: UavRecord, role: UavRole, why: str) -> None:
@@ -375,6 +377,9 @@ class Mission:
                       f"team of {len(escorts)} formed in {mode.value} protection",
                       mode=mode.value, team=escorts)
             self._dispatch_pending = True  # threats seen while launching can be sent now
+            if self.formed_time_s is None:  # the scenario clock's zero (the convoy sets off)
+                self.formed_time_s = self.time_s
+                self._save_meta()
             if self.phase == MissionPhase.LAUNCHING:
                 if self.config.start_convoy_when_formed:
                     self.start_convoy()

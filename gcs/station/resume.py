@@ -41,6 +41,10 @@ def restore_mission(m: Mission, stored: StoredMission) -> None:
         if uid in m.uavs:
             m.uavs[uid].fuel_used_kg = float(fuel)
     m.phase = MissionPhase(meta.get("phase", MissionPhase.IDLE.value))
+    formed = meta.get("formed_time_s")
+    if "formed_time_s" not in meta and m.phase not in (MissionPhase.IDLE, MissionPhase.LAUNCHING):
+        formed = start  # a database written before the key existed: its scenario clock
+    m.formed_time_s = None if formed is None else float(formed)
     requeued = []
     for t in list(m.threats.values()):
         if t.state in (ThreatState.ASSIGNED, ThreatState.INSPECTING):

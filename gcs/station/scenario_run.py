@@ -1,9 +1,19 @@
 """Playing a scenario against a station: its threats, faults and ground truth, and a recorder.
 
-* :class:`ScenarioPlayer` (a tick hook): reports each scenario threat when it appears (mission
-  time since start-escort), switches faults on and off, and answers inspections with the
-  threat's true nature (the mission's inspection oracle).  Threats carry the idempotency key
-  ``scenario-<i>``, so a resumed station never reports one twice.
+* :class:`ScenarioPlayer` (a tick hook): reports each scenario threat when it appears, switches
+  faults on and off, and answers inspections with the threat's true nature (the mission's
+  inspection oracle).  Threats carry the idempotency key ``scenario-<i>``, so a resumed station
+  never reports one twice.
+
+  The scenario clock (``appear_s``, ``at_s``) starts when the first team formed
+  (:attr:`Mission.formed_time_s`): the moment the convoy sets off (``start = "when-formed"``).
+  Not at start-escort: how long the take-off and the join take depends on the backend (a flown
+  team formed 0.9-8.3 s later than the fast path's), and a threat timed from start-escort met the
+  convoy at a different place on each backend, so the two disagreed on near-tie dispatches.
+  Faults share that clock: they are scripted against the dispatches they are to disturb.  The
+  formation time is in the mission's meta, so a resumed station keeps its clock.
+  ``duration_s`` still counts from start-escort: it bounds the whole run, also a team that
+  never forms.
 * :class:`Recorder` (a tick hook): the trajectory of every vehicle and the convoy, fuel used per
   UAV and roles, sampled at every tick, for the report.
 * :func:`build_fast_station`: the fast path: the scenario's fleet as in-process simulated
@@ -31,6 +41,7 @@ from gcs.vehicles.simulated import SimulatedVehicle, SimulatedWorld
 from sitl.spec import HOME_SPACING_M
 
 FaultSwitch = Callable[[str, FaultKind, bool], None]
+TIME_EPS_S = 1e-6  # a tick's clock sums 0.1 s steps: 35 s may read 34.99999999999
 
 
 class ScenarioPlayer:
@@ -45,28 +56,32 @@ class ScenarioPlayer:
     def oracle(self, threat: Threat) -> bool | None:
         return self._truth.get(threat.idempotency_key or "")
 
-    def elapsed_s(self, now_s: float) -> float:
-        return 0.0 if self.start_s is None else now_s - self.start_s
+    def elapsed_s(self, m: Mission, now_s: float) -> float | None:
+        """Seconds on the scenario clock (since the first team formed); None before that."""
+        return None if m.formed_time_s is None else now_s - m.formed_time_s
 
     def __call__(self, m: Mission, now_s: float) -> None:
         if m.phase == MissionPhase.IDLE:
             return
         if self.start_s is None:
             self.start_s = _start_time(m, now_s)
-        t = now_s - self.start_s
+        t = self.elapsed_s(m, now_s)
+        if t is None:
+            return  # the team is still forming: the convoy has not set off
         known = {th.idempotency_key for th in m.threats.values()}
         for i, threat in enumerate(self.scenario.threats):
             key = f"scenario-{i}"
-            if threat.appear_s <= t and key not in known:
+            if threat.appear_s <= t + TIME_EPS_S and key not in known:
                 x, y = threat.position
                 m.report_threat(EnuPoint(x, y), None, key, source="scenario")
         if self.set_fault is None:
             return
         for i, fault in enumerate(self.scenario.faults):
-            if i not in self._fault_on and i not in self._fault_done and t >= fault.at_s:
+            if i not in self._fault_on and i not in self._fault_done \
+                    and t + TIME_EPS_S >= fault.at_s:
                 self._fault_on.add(i)
                 self.set_fault(fault.vehicle, fault.kind, True)
-            elif i in self._fault_on and t >= fault.at_s + fault.duration_s:
+            elif i in self._fault_on and t + TIME_EPS_S >= fault.at_s + fault.duration_s:
                 self._fault_on.discard(i)
                 self._fault_done.add(i)
                 self.set_fault(fault.vehicle, fault.kind, False)

@@ -31,6 +31,7 @@ from sitl.spec import VehicleType
 
 WAYPOINT_ACCEPT_M = 2.0  # a rover's mission item counts as reached within this distance
 AIRBORNE_FRACTION = 0.9  # take-off returns once this share of the altitude is reached
+PHYSICS_DT_S = 0.02  # the built-in simulator's physics step (sitl.world: 50 Hz)
 
 
 class SimulatedWorld:
@@ -45,9 +46,15 @@ class SimulatedWorld:
         return vehicle
 
     def step(self, dt_s: float) -> None:
-        self.time_s += dt_s
-        for v in self.vehicles:
-            v.step(dt_s)
+        """Advance by ``dt_s`` in physics steps of at most :data:`PHYSICS_DT_S`, as the built-in
+        simulator does: one 0.1 s Euler step per tick let a copter's position-plus-velocity
+        tracking overshoot (a 9 m/s dash flew at 9.9 m/s), so fast and flown runs disagreed."""
+        n = max(1, math.ceil(dt_s / PHYSICS_DT_S - 1e-9))
+        start_s = self.time_s
+        for i in range(1, n + 1):
+            self.time_s = start_s + dt_s * i / n  # the last step ends at start + dt exactly
+            for v in self.vehicles:
+                v.step(dt_s / n, publish=i == n)
 
 
 class SimulatedVehicle:
@@ -86,7 +93,7 @@ class SimulatedVehicle:
 
     # ---- the world's side ------------------------------------------------------------------
 
-    def step(self, dt_s: float) -> None:
+    def step(self, dt_s: float, publish: bool = True) -> None:
         if self.stalled or self._closed:
             return
         if self._kind == VehicleKind.ROVER and self.mode == "AUTO":
@@ -101,7 +108,7 @@ class SimulatedVehicle:
                 self.target = physics.Land()
             if self.state.on_ground:
                 self.armed = False
-        if not self.link_lost:
+        if publish and not self.link_lost:  # one telemetry snapshot per world step
             snap = self.snapshot()
             if self._latest.full():
                 self._latest.get_nowait()
