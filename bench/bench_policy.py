@@ -1,16 +1,19 @@
 """Policy quality (issue 6): the chapter's P/P1 and three baselines against the hindsight optimum.
 
-    python3 -m bench.bench_policy [--scenarios N] [--seed S] [--workers 2] [--budget-s B]
+    python3 -m bench.bench_policy [--seeds N] [--seed S] [--workers 2] [--budget-s B] [--quick]
     python3 -m bench.bench_policy --exact [--exact-scenarios N]   # 6 threats, exact optimum
     python3 -m bench.bench_policy --validate                      # B&B == plain exhaustive
     python3 -m bench.bench_policy --agreement [--agreement-seeds K]  # fast vs MAVSDK + builtin
 
-Scenario ``i`` is ``random_scenario(S + i, 2 if i is even else 3)`` (figure-14 kind: 16 threats,
-random route bends, positions and pop-up times; :mod:`gcs.evaluation.scenarios`).  Every run is
-the station's fast path (the same mission rules, vehicles and clock as ``gcs run --backend
-fast``).  The optimum is searched by :func:`gcs.evaluation.optimum.branch_and_bound`, seeded with
-the best policy's run, under a time budget per scenario: it reports the best sequence found (an
-upper bound on the optimum) and a proven lower bound; ratios are given against both.
+The default run: seeds ``S .. S+N-1``, each with 2 and with 3 UAVs
+(``random_scenario(seed, uavs)``: figure-14 kind, 16 threats, random route bends, positions and
+pop-up times; :mod:`gcs.evaluation.scenarios`); ``--quick`` is 4 seeds.  Each scenario is one
+forked tree on the station's fast path (:func:`gcs.evaluation.policytree.evaluate_scenario`: the
+same mission rules, vehicles and clock as ``gcs run --backend fast``): the four policies' runs
+share their common prefixes, and the options no policy took are searched for ``--budget-s``
+(branch-and-bound, :class:`gcs.evaluation.optimum.NodeBound`).  The search reports the best run
+found (an upper bound on the optimum) and a proven lower bound; a policy's true ratio to the
+optimum lies between its ratio to the best found and its ratio to the lower bound.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import json
 import logging
 import math
 import multiprocessing as mp
+import os
 import statistics
 import subprocess
 import sys
@@ -28,32 +32,28 @@ import time
 from pathlib import Path
 from typing import Any
 
-from gcs.evaluation.fastrun import RunOutcome, decision_events, run_fast
+from gcs.evaluation.fastrun import decision_events
 from gcs.evaluation.optimum import branch_and_bound, exhaustive_optimum
-from gcs.evaluation.scenarios import random_scenario, to_toml, with_policy
+from gcs.evaluation.policytree import evaluate_scenario
+from gcs.evaluation.scenarios import random_scenario, to_toml
 from gcs.planner.baselines import POLICIES
-from gcs.scenario import Scenario
+
+Task = tuple[int, int, int, float]  # seed, UAVs, threats, search budget (s; inf: exhaustive)
 
 
-def _policies(sc: Scenario) -> dict[str, RunOutcome]:
-    return {p: run_fast(with_policy(sc, p)) for p in POLICIES}
-
-
-def _one(task: tuple[int, int, int, float, bool]) -> dict[str, Any]:
+def _one(task: Task) -> dict[str, Any]:
     logging.disable(logging.INFO)
-    seed, uavs, threats, budget_s, exact = task
+    seed, uavs, threats, budget_s = task
     sc = (random_scenario(seed, uavs) if threats == 16 else
           random_scenario(seed, uavs, threats=threats, route_length_m=800.0, legs=2))
     t0 = time.monotonic()
-    runs = _policies(sc)
-    best_policy = min(runs.values(), key=lambda o: o.key)
-    search = branch_and_bound(sc, budget_s=120.0 if exact else budget_s, seed=best_policy,
-                              seed_sequence=best_policy.assignments)
+    res = evaluate_scenario(sc, budget_s=budget_s)
+    search = res.search
     return {
         "seed": seed, "uavs": uavs, "threats": threats,
         "policies": {p: {"max_fuel_kg": o.max_fuel_kg, "uninspected": o.uninspected,
                          "assignments": list(o.assignments), "end_time_s": o.end_time_s,
-                         "complete": o.complete} for p, o in runs.items()},
+                         "complete": o.complete} for p, o in res.policies.items()},
         "best_uninspected": search.best_key[0], "best_fuel_kg": search.best_fuel_kg,
         "lower_bound_kg": search.lower_bound_kg, "exact": search.exact,
         "best_sequence": list(search.best_sequence), "search_leaves": search.leaves,
@@ -62,10 +62,18 @@ def _one(task: tuple[int, int, int, float, bool]) -> dict[str, Any]:
     }
 
 
-def _table(rows: list[dict[str, Any]], exact: bool) -> str:
+def _pct(xs: list[float], q: float) -> float:
+    xs = sorted(xs)
+    return xs[min(len(xs) - 1, max(0, math.ceil(q * len(xs)) - 1))]
+
+
+def _table(rows: list[dict[str, Any]]) -> str:
+    exact = all(r["exact"] for r in rows)
     ref = "optimum" if exact else "best found"
-    head = (f"| UAVs | policy | median max fuel / {ref} | worst | runs at the {ref} | "
-            f"uninspected (sum, max per run) | runs with more uninspected than the {ref} |")
+    head = (f"| UAVs | policy | max fuel / {ref}: median | worst | "
+            + ("" if exact else "max fuel / lower bound: median | worst | ")
+            + f"runs at the {ref} | uninspected (sum, max per run) | "
+            f"runs with more uninspected than the {ref} |")
     out = [head, "|" + "---|" * (head.count("|") - 1)]
     for uavs in sorted({r["uavs"] for r in rows}):
         sub = [r for r in rows if r["uavs"] == uavs]
@@ -73,46 +81,71 @@ def _table(rows: list[dict[str, Any]], exact: bool) -> str:
             # fuel is compared where the policy inspected as many threats as the reference
             same = [r for r in sub if r["policies"][p]["uninspected"] == r["best_uninspected"]]
             ratio = [r["policies"][p]["max_fuel_kg"] / r["best_fuel_kg"] for r in same]
+            to_lb = [r["policies"][p]["max_fuel_kg"] / r["lower_bound_kg"] for r in same]
             unins = [r["policies"][p]["uninspected"] for r in sub]
-            med = f"{statistics.median(ratio):.4f}" if ratio else "-"
-            worst = f"{max(ratio):.4f}" if ratio else "-"
+            cells = [f"{statistics.median(ratio):.4f}" if ratio else "-",
+                     f"{max(ratio):.4f}" if ratio else "-"]
+            if not exact:
+                cells += [f"{statistics.median(to_lb):.3f}" if to_lb else "-",
+                          f"{max(to_lb):.3f}" if to_lb else "-"]
             hits = sum(x <= 1.0 + 1e-9 for x in ratio)
-            out.append(f"| {uavs} | {p} | {med} | {worst} | {hits}/{len(sub)} | "
+            out.append(f"| {uavs} | {p} | {' | '.join(cells)} | {hits}/{len(sub)} | "
                        f"{sum(unins)}, {max(unins)} | {len(sub) - len(same)}/{len(sub)} |")
     return "\n".join(out)
 
 
 def _search_summary(rows: list[dict[str, Any]]) -> str:
-    exact = sum(r["exact"] for r in rows)
-    gap = [r["best_fuel_kg"] / r["lower_bound_kg"] for r in rows]
-    improved = sum(r["best_fuel_kg"] < min(
-        r["policies"][p]["max_fuel_kg"] for p in POLICIES
-        if r["policies"][p]["uninspected"] == r["best_uninspected"]) * (1 - 1e-12)
-        for r in rows if any(r["policies"][p]["uninspected"] == r["best_uninspected"]
-                             for p in POLICIES))
-    incomplete = [(r["seed"], p) for r in rows for p in POLICIES
+    lines = []
+    incomplete = [(r["seed"], r["uavs"], p) for r in rows for p in POLICIES
                   if not r["policies"][p].get("complete", True)]
-    note = (f"policy runs that did not complete (stopped at the scenario's duration): "
-            f"{len(incomplete)} {incomplete[:8]}\n")
-    return note + (f"search: {exact}/{len(rows)} proven optimal; best/lower-bound gap median "
-            f"{statistics.median(gap):.3f}, worst {max(gap):.3f}; the search beat every policy "
-            f"in {improved}/{len(rows)}; median search time "
-            f"{statistics.median(r['search_s'] for r in rows):.1f} s, leaves "
-            f"{sum(r['search_leaves'] for r in rows)}, "
-            f"pruned {sum(r['search_pruned'] for r in rows)}")
+    lines.append(f"policy runs that did not complete (stopped at the scenario's duration): "
+                 f"{len(incomplete)} {incomplete[:8]}")
+    for uavs in sorted({r["uavs"] for r in rows}):
+        sub = [r for r in rows if r["uavs"] == uavs]
+        exact = sum(r["exact"] for r in sub)
+        gap = [r["best_fuel_kg"] / r["lower_bound_kg"] for r in sub]
+        improved = sum((r["best_uninspected"], r["best_fuel_kg"] * (1 + 1e-12)) < min(
+            (o["uninspected"], o["max_fuel_kg"]) for o in r["policies"].values()) for r in sub)
+        lines.append(
+            f"{uavs} UAVs: optimum proven exact in {exact}/{len(sub)}; certified gap best found "
+            f"/ lower bound: median {statistics.median(gap):.3f}, quartiles "
+            f"{_pct(gap, 0.25):.3f}-{_pct(gap, 0.75):.3f}, min {min(gap):.3f}, max "
+            f"{max(gap):.3f}; the search beat every policy in {improved}/{len(sub)}")
+    lines.append(
+        f"search: median {statistics.median(r['search_s'] for r in rows):.1f} s per scenario "
+        f"(tree incl. the policy runs), leaves {sum(r['search_leaves'] for r in rows)}, pruned "
+        f"{sum(r['search_pruned'] for r in rows)}, frontier "
+        f"{sum(r['search_frontier'] for r in rows)}")
+    return "\n".join(lines)
 
 
-def _run_many(tasks: list[tuple[int, int, int, float, bool]], workers: int) -> list[dict[str, Any]]:
+def _gaps(rows: list[dict[str, Any]]) -> str:
+    """The certified gap of every scenario (best found / proven lower bound)."""
+    cells = [f"{r['seed']}/{r['uavs']}:" + ("exact" if r["exact"] else
+                                            f"{r['best_fuel_kg'] / r['lower_bound_kg']:.3f}")
+             for r in rows]
+    return "per scenario (seed/UAVs: gap): " + " ".join(cells)
+
+
+def _run_many(tasks: list[Task], workers: int, quiet: bool) -> list[dict[str, Any]]:
     ctx = mp.get_context("fork")
     rows: list[dict[str, Any]] = []
-    with ctx.Pool(workers, maxtasksperchild=4) as pool:
+    with ctx.Pool(workers, maxtasksperchild=8) as pool:
         for i, row in enumerate(pool.imap_unordered(_one, tasks), 1):
             rows.append(row)
-            print(f"  [{i}/{len(tasks)}] seed {row['seed']} {row['uavs']} UAVs: chapter "
-                  f"{row['policies']['chapter']['max_fuel_kg'] * 1e3:.4f} g... best "
-                  f"{row['best_fuel_kg'] * 1e3:.4f}, lb {row['lower_bound_kg'] * 1e3:.4f} "
-                  f"({row['wall_s']:.0f} s)", file=sys.stderr, flush=True)
+            if not quiet:
+                print(f"  [{i}/{len(tasks)}] seed {row['seed']} {row['uavs']} UAVs: chapter "
+                      f"{row['policies']['chapter']['max_fuel_kg'] * 1e3:.4f} g, best "
+                      f"{row['best_fuel_kg'] * 1e3:.4f}, lb {row['lower_bound_kg'] * 1e3:.4f} "
+                      f"({row['wall_s']:.1f} s)", file=sys.stderr, flush=True)
     return sorted(rows, key=lambda r: (r["seed"], r["uavs"]))
+
+
+def _uptime() -> str:
+    try:
+        return "load average " + " ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:  # pragma: no cover
+        return "load average unknown"
 
 
 def _validate() -> None:
@@ -237,10 +270,12 @@ def _agreement(seeds: list[tuple[int, int]], speedup: float, repeats: int) -> No
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--scenarios", type=int, default=100)
+    ap.add_argument("--seeds", type=int, default=100, help="seeds, each with 2 and 3 UAVs")
+    ap.add_argument("--quick", action="store_true", help="4 seeds (8 scenarios)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--budget-s", type=float, default=4.0, help="search time per scenario")
+    ap.add_argument("--budget-s", type=float, default=1.0,
+                    help="search time per scenario beyond the policy runs")
     ap.add_argument("--exact", action="store_true", help="6-threat scenarios, exact optimum")
     ap.add_argument("--exact-scenarios", type=int, default=20)
     ap.add_argument("--validate", action="store_true", help="B&B against plain exhaustive")
@@ -249,6 +284,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--agreement-repeats", type=int, default=1,
                     help="flown runs per seed (2+: also flown against flown)")
     ap.add_argument("--speedup", type=float, default=10.0)
+    ap.add_argument("--gaps", action="store_true", help="print every scenario's certified gap")
+    ap.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     ap.add_argument("--json", type=Path, default=None, help="write every row here")
     ap.add_argument("--table-from", type=Path, nargs="+", default=None,
                     help="print the table of saved --json rows (later files replace rows "
@@ -261,8 +298,10 @@ def main(argv: list[str] | None = None) -> int:
                 merged[(row["seed"], row["uavs"])] = row
         rows = sorted(merged.values(), key=lambda r: (r["seed"], r["uavs"]))
         print(f"{len(rows)} scenarios from {', '.join(map(str, args.table_from))}")
-        print(_table(rows, all(r["exact"] for r in rows)))
+        print(_table(rows))
         print(_search_summary(rows))
+        if args.gaps:
+            print(_gaps(rows))
         return 0
     if args.validate:
         _validate()
@@ -271,21 +310,33 @@ def main(argv: list[str] | None = None) -> int:
         seeds = [(args.seed + i, 2 if i % 2 == 0 else 3) for i in range(args.agreement_seeds)]
         _agreement(seeds, args.speedup, max(1, args.agreement_repeats))
         return 0
-    t0 = time.monotonic()
+    if args.workers < 1 or args.seeds < 1 or not args.budget_s >= 0:
+        ap.error("--workers and --seeds must be at least 1 and --budget-s at least 0")
+    load0 = _uptime()
+    t0, cpu0 = time.monotonic(), os.times()
     if args.exact:
-        tasks = [(args.seed + 1000 + i, 2 if i % 2 == 0 else 3, 6, 0.0, True)
-                 for i in range(args.exact_scenarios)]
+        tasks: list[Task] = [(args.seed + 1000 + i, 2 if i % 2 == 0 else 3, 6, math.inf)
+                             for i in range(args.exact_scenarios)]
     else:
-        tasks = [(args.seed + i, 2 if i % 2 == 0 else 3, 16, args.budget_s, False)
-                 for i in range(args.scenarios)]
-    rows = _run_many(tasks, args.workers)
+        n = 4 if args.quick else args.seeds
+        tasks = [(args.seed + i, uavs, 16, args.budget_s) for i in range(n) for uavs in (2, 3)]
+    rows = _run_many(tasks, args.workers, args.quiet)
+    wall = time.monotonic() - t0
+    cpu1 = os.times()
+    cpu = (cpu1.children_user + cpu1.children_system) - (cpu0.children_user + cpu0.children_system)
     seeds = sorted({r["seed"] for r in rows})
-    kind = "6 threats, exact optimum" if args.exact else "16 threats"
-    print(f"{len(rows)} scenarios ({kind}), seeds {seeds[0]}..{seeds[-1]} (even index: 2 UAVs, "
-          f"odd: 3), search budget {'none' if args.exact else f'{args.budget_s:g} s'}, "
-          f"{args.workers} workers, wall {time.monotonic() - t0:.0f} s")
-    print(_table(rows, args.exact))
+    if args.exact:
+        what = (f"{len(rows)} scenarios (6 threats, exact optimum), seeds {seeds[0]}..{seeds[-1]} "
+                f"(even index: 2 UAVs, odd: 3), search until exhausted")
+    else:
+        what = (f"{len(rows)} scenarios (16 threats), seeds {seeds[0]}..{seeds[-1]} x 2 and 3 "
+                f"UAVs, search budget {args.budget_s:g} s per scenario beyond the policy runs")
+    print(f"{what}; {args.workers} workers; wall {wall:.0f} s, CPU {cpu:.0f} s (the workers and "
+          f"their forks); {load0} at the start, {_uptime()} at the end")
+    print(_table(rows))
     print(_search_summary(rows))
+    if args.gaps:
+        print(_gaps(rows))
     if args.json is not None:
         args.json.write_text(json.dumps(rows, indent=1), encoding="utf-8")
     return 0

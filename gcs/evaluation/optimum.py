@@ -30,6 +30,20 @@ Two solvers:
   them, and the run continues with P/P1's choice.  The result is then ``best`` (an upper bound,
   a real run) and ``lower_bound_kg`` = min(best, frontier LBs): the optimum lies in between.
   Without frontier nodes the search is exhaustive in effect and ``exact`` is True.
+
+Why the bound stays weak on 16 threats (measured: best found / bound about 1.4).  What the
+bound leaves out is the dash fuel of the inspections still to come (a dispatched UAV burns about
+2.25 x ``Q_floor`` at Va = 9 m/s) and the escorts' weaving above the floor speed (about 1.13 x).
+Neither is implied by the physics: ``Q_floor`` holds up to the model's minimum-power speed
+(4.6 m/s here, above the convoy's 4 m/s), so the physics alone does not force the dash: a
+UAV may reach a threat far enough ahead of the convoy in time at the floor rate.  The extra
+fuel comes from the *rules* (the station sends a dispatched UAV at Va and weaves the escorts at
+cruise speed), and a bound built on "the vehicle flies what it is told" is not provable from
+the simulation: the vehicle model accelerates, brakes and is clamped by the geofence.  A bound
+with those costs would be an estimate, not a certificate, so it is not used for pruning.
+
+:func:`gcs.evaluation.policytree.evaluate_scenario` runs the same search (same bound, same
+frontier rule) inside one forked tree with the four policies' runs, which is what the bench uses.
 """
 
 from __future__ import annotations
