@@ -239,24 +239,25 @@ class FirmwareStrategy:
         items = mission_items(home, points, home.alt_m, speed_m_s, self.mission_speed_type)
         before = link.latest
         await link.upload_mission_items(items)
-        if before is None or not before.armed:
+        driving = before is not None and before.mode == self.mode_name(self.auto_mode)
+        held = before is not None and before.mode == self.mode_name(self.hold_mode)
+        if before is None or not before.armed or not (driving or held):
             return  # a mission not yet begun starts at its first item
+        # Replaced while driving, or while held mid-route: the vehicle keeps its old current
+        # index (and drives on towards that item of the new mission, or resumes there): point
+        # it at the first waypoint still ahead of it, worked out from where it is now, at once
+        # (over a lossy link the upload took a while and it drove on meanwhile, so the route's
+        # first waypoint may lie behind it by now).
         now = link.latest or before
-        if before.mode == self.mode_name(self.auto_mode):
-            # Replaced while driving: the speed item is sent as a command instead: ArduPilot
-            # reports the next NAV item as current after a DO item, so MAVSDK's set_current(1)
-            # would never see its answer.
+        ahead = waypoint_ahead(before.position, waypoints, now.position)
+        await link.set_current_mission_item(FIRST_WAYPOINT_SEQ + ahead)
+        if driving:
+            # The speed item is skipped, so it is sent as a command: ArduPilot reports the next
+            # NAV item as current after a DO item, so MAVSDK's set_current(1) would never see
+            # its answer.
             await link.command_long(MAV_CMD_DO_CHANGE_SPEED,
                                     (self.mission_speed_type, speed_m_s, -1.0),
                                     f"setting the speed to {speed_m_s:g} m/s")
-        elif before.mode != self.mode_name(self.hold_mode):
-            return
-        # Replaced while driving, or while held mid-mission (ArduPilot keeps the old current
-        # index for a resume): go on from the first waypoint still ahead.  Over a lossy link an
-        # upload takes a while and the vehicle drove on meanwhile, so the route's first waypoint
-        # may lie behind it by then.
-        ahead = waypoint_ahead(before.position, waypoints, now.position)
-        await link.set_current_mission_item(FIRST_WAYPOINT_SEQ + ahead)
 
     async def start_mission(self, link: FirmwareLink) -> None:
         self._last_reposition = None

@@ -176,15 +176,23 @@ async def test_twenty_percent_packet_loss_with_a_spare_uav_keeps_coverage_above_
         assert times.missing_share(vid) >= 0.10, vid  # about a fifth of the messages lost
 
 
-@pytest.mark.xfail(strict=False, reason="findings.md F8: under loss the re-routed rover can back "
-                   "up and cross the keep-out circle; the run may not complete in 400 s")
+@pytest.mark.xfail(strict=False, reason="F8's safety part is fixed (kept out of the keep-out "
+                   "circle in every run; tests/reliability/test_reroute_under_loss_flown.py "
+                   "asserts it strictly), but coverage within 0.03 of the loss-free run still "
+                   "fails in some runs (1 of 6 at load 4-6): a lost final MISSION_ACK costs "
+                   "MAVSDK's whole retry budget (~2.5 s wall, 25 s of mission at 10x); when that "
+                   "hits the re-route the convoy holds for it (re-phasing static, then moving), "
+                   "and a late launch (F1b) or start shifts the dispatches")
 async def test_twenty_percent_packet_loss_on_the_shipped_figure12_costs_no_coverage(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     """The shipped figure12 flies the minimum team (2): while one UAV inspects, the other is
     alone and the convoy is uncovered at times even without loss (0.88-0.90), so 0.95 cannot
     be asked of it.  With 20 % loss on every link the run completes, every threat is handled,
-    and coverage is within 0.03 of the same scenario without loss (the fast path's run)."""
+    the convoy keeps out of the keep-out circle (F8: the re-route's upload is slow and may fail
+    under loss; the convoy holds short of where it could no longer join the new route until the
+    rover has it, and is never pointed back at a waypoint behind it), and coverage is within 0.03
+    of the same scenario without loss (the fast path's run)."""
     from gcs.commands.run import run_fast
 
     s = shipped("figure12")

@@ -285,9 +285,9 @@ async def test_rover_mission_has_home_placeholder_speed_then_waypoints() -> None
 async def test_rover_mission_replaced_while_driving_continues_on_the_new_route() -> None:
     link = RecordingLink(snapshot(VehicleKind.ROVER, "AUTO", mission_item=3))
     await ArduRover().upload_mission(link, [EnuPoint(0, 10), EnuPoint(0, 20)], 2.0)
-    assert [c[0] for c in link.calls] == ["upload", "long", "current"]
-    assert link.calls[1][1:] == (ardupilot.MAV_CMD_DO_CHANGE_SPEED, (1.0, 2.0, -1.0))
-    assert link.calls[2][1] == ardupilot.FIRST_WAYPOINT_SEQ
+    assert [c[0] for c in link.calls] == ["upload", "current", "long"]
+    assert link.calls[1][1] == ardupilot.FIRST_WAYPOINT_SEQ
+    assert link.calls[2][1:] == (ardupilot.MAV_CMD_DO_CHANGE_SPEED, (1.0, 2.0, -1.0))
     link = RecordingLink(snapshot(VehicleKind.ROVER, "HOLD", armed=False))
     await ArduRover().upload_mission(link, [EnuPoint(0, 10)], 2.0)
     assert [c[0] for c in link.calls] == ["upload"]

@@ -51,8 +51,8 @@ async def test_a_rover_that_drove_past_the_first_waypoint_is_not_sent_back() -> 
     route = [EnuPoint(400.0, 20.0), EnuPoint(400.0, 100.0), EnuPoint(443.0, 187.0)]
     link = MovingLink("AUTO", at=EnuPoint(400.0, 10.0), arrive=EnuPoint(400.0, 60.0))
     await ArduRover().upload_mission(link, route, 4.0)
-    assert [c[0] for c in link.calls] == ["upload", "long", "current"]
-    assert link.calls[2][1] == ardupilot.FIRST_WAYPOINT_SEQ + 1
+    assert [c[0] for c in link.calls] == ["upload", "current", "long"]  # re-pointed first
+    assert link.calls[1][1] == ardupilot.FIRST_WAYPOINT_SEQ + 1
 
 
 async def test_a_held_rover_is_pointed_ahead_for_its_restart() -> None:
