@@ -250,7 +250,7 @@ class Station:
         return t
 
     def decisions(self, *, offset: int = 0, limit: int = 100) -> Sequence[Decision]:
-        _check_page(offset, limit)
+        check_page(offset, limit)
         return self.mission.decisions[offset : offset + limit]
 
     def events(
@@ -261,17 +261,7 @@ class Station:
         offset: int = 0,
         limit: int = 100,
     ) -> Sequence[Event]:
-        _check_page(offset, limit)
-        if kind is not None:
-            try:
-                kind = EventKind(kind)
-            except ValueError:
-                names = ", ".join(k.value for k in EventKind)
-                raise InputError(f"unknown event kind {kind!r}: use one of {names}") from None
-        for name, value in (("since_s", since_s), ("until_s", until_s)):
-            if value is not None and not math.isfinite(value):
-                raise InputError(f"{name} must be a finite number of seconds")
-        return self.store.events(kind, since_s, until_s, offset, limit)
+        return query_events(self.store, kind, since_s, until_s, offset, limit)
 
     async def subscribe(self) -> AsyncIterator[Event]:
         q: asyncio.Queue[Event | None] = asyncio.Queue(maxsize=SUBSCRIBER_BACKLOG)
@@ -354,11 +344,33 @@ class Station:
         return self.mission.phase == MissionPhase.COMPLETE
 
 
-def _check_page(offset: int, limit: int) -> None:
+def check_page(offset: int, limit: int) -> None:
     if offset < 0:
         raise InputError("offset must be 0 or more")
     if not 1 <= limit <= 1000:
         raise InputError("limit must be between 1 and 1000")
+
+
+def query_events(
+    store: MissionStore,
+    kind: EventKind | None = None,
+    since_s: float | None = None,
+    until_s: float | None = None,
+    offset: int = 0,
+    limit: int = 100,
+) -> Sequence[Event]:
+    """:meth:`Station.events` on ``store`` (any connection to the mission's database)."""
+    check_page(offset, limit)
+    if kind is not None:
+        try:
+            kind = EventKind(kind)
+        except ValueError:
+            names = ", ".join(k.value for k in EventKind)
+            raise InputError(f"unknown event kind {kind!r}: use one of {names}") from None
+    for name, value in (("since_s", since_s), ("until_s", until_s)):
+        if value is not None and not math.isfinite(value):
+            raise InputError(f"{name} must be a finite number of seconds")
+    return store.events(kind, since_s, until_s, offset, limit)
 
 
 __all__ = ["GcsError", "Station"]
