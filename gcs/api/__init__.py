@@ -2,7 +2,8 @@
 
 ::
 
-    app.py            create_app(settings) + the lifespan that runs the station (TaskGroup)
+    app.py            create_app(settings) + the lifespan that starts and stops the station
+    bridge.py         the station's own thread and loop; StationBridge, the routes' facade
     runtime.py        the station to serve: built-in simulator (MAVSDK), fast, or --connect
     serve_scenario.py the default mission (the chapter's minimum team + a rover)
     deps.py, auth.py  FastAPI dependencies; the operator's bearer token
@@ -14,5 +15,6 @@
     stream.py         WS /api/stream: snapshots and events
     static/           the dashboard (plain HTML/CSS/JS, no CDN)
 
-Routes call the station only through :class:`gcs.station.facade.MissionFacade`.
+Routes call the station only through :class:`gcs.station.facade.MissionFacade`, implemented
+for them by :class:`gcs.api.bridge.StationBridge` (the station runs in another thread).
 """

@@ -5,10 +5,12 @@
     app = create_app(load_settings(), token=SecretStr("..."))
     uvicorn.run(app, host="127.0.0.1", port=8000)
 
-The lifespan opens the station (:func:`gcs.api.runtime.open_station`: built-in simulator or
-attached vehicles) and runs it under an ``asyncio.TaskGroup`` for as long as the server
-serves; on shutdown (Ctrl-C) the station is cancelled and its vehicles closed.  If the station
-stops on its own (an error), the error is logged and every request gets a 503 problem.
+The lifespan starts the station in its own thread and event loop (:mod:`gcs.api.bridge`: the
+control loop never waits behind a batch of HTTP work) and opens it there
+(:func:`gcs.api.runtime.open_station`: built-in simulator or attached vehicles) for as long as
+the server serves; the routes reach it only through the bridge.  On shutdown (Ctrl-C) the
+station is cancelled and its vehicles closed, in its thread, before the lifespan ends.  If the
+station stops on its own (an error), the error is logged and every request gets a 503 problem.
 """
 
 from __future__ import annotations
@@ -17,8 +19,7 @@ import asyncio
 import contextlib
 import gc
 import logging
-from collections.abc import AsyncIterator, Callable
-from contextlib import AbstractAsyncContextManager
+from collections.abc import AsyncIterator
 
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
@@ -27,10 +28,11 @@ from pydantic import SecretStr
 
 from gcs import __version__
 from gcs.api.auth import TokenCheck, generate_token
+from gcs.api.bridge import RuntimeFactory, StationThread
 from gcs.api.errors import BodySizeLimit, install_error_handlers
 from gcs.api.routes import convoy, dashboard, fleet, log, mission, threats
 from gcs.api.routes.docs import install_docs
-from gcs.api.runtime import StationRuntime, open_station
+from gcs.api.runtime import LoopLagMonitor, open_station
 from gcs.api.security import LoopbackHostGuard, SecurityHeaders, dashboard_csp
 from gcs.api.serve_scenario import serve_scenario
 from gcs.api.shedding import LoadShedder
@@ -42,7 +44,7 @@ from gcs.scenario import Scenario
 from gcs.settings import Settings
 
 logger = logging.getLogger(__name__)
-RuntimeFactory = Callable[[Settings, Scenario], AbstractAsyncContextManager[StationRuntime]]
+__all__ = ["RuntimeFactory", "create_app"]
 
 
 def create_app(
@@ -59,29 +61,36 @@ def create_app(
 
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        async with contextlib.AsyncExitStack() as stack:
-            try:
-                runtime = await stack.enter_async_context(
-                    runtime_factory(settings, the_scenario))
-            except GcsError as exc:  # gcs serve reports it in one sentence
-                app.state.startup_error = exc
-                raise
-            station = runtime.station
-            view = SnapshotView(GeoView(station.frame))
-            app.state.view = view
-            app.state.monitor = runtime
-            app.state.source = runtime.source
-            app.state.snapshot_cache = SnapshotCache(station, view)
-            app.state.station_error = None
-            app.state.facade = station
-            gc.freeze()  # what exists now lives as long as the server: keep it out of GC passes
-            async with asyncio.TaskGroup() as tg:
-                task = tg.create_task(_supervise(app, runtime), name="station")
-                try:
-                    yield
-                finally:
-                    app.state.facade = None
-                    task.cancel()
+        def stopped(exc: BaseException | None) -> None:  # on this (the API's) loop
+            app.state.station_error = exc or RuntimeError("the station stopped")
+
+        thread = StationThread(runtime_factory, settings, the_scenario, stopped)
+        try:
+            runtime, bridge = await thread.start()
+        except GcsError as exc:  # gcs serve reports it in one sentence
+            app.state.startup_error = exc
+            await thread.stop()
+            raise
+        except BaseException:
+            await thread.stop()
+            raise
+        view = SnapshotView(GeoView(bridge.frame))
+        api_lag = LoopLagMonitor()
+        app.state.view = view
+        app.state.monitor = runtime
+        app.state.api_lag = api_lag
+        app.state.source = runtime.source
+        app.state.snapshot_cache = SnapshotCache(bridge, view)
+        app.state.station_error = None
+        app.state.facade = bridge
+        gc.freeze()  # what exists now lives as long as the server: keep it out of GC passes
+        lag_task = asyncio.create_task(api_lag.run(), name="api-loop-lag")
+        try:
+            yield
+        finally:
+            app.state.facade = None
+            lag_task.cancel()
+            await thread.stop()  # lands every command stream and closes MAVSDK, in its thread
 
     app = FastAPI(
         title="Convoy-protection ground station",
@@ -121,22 +130,11 @@ def create_app(
 
 
 def _loop_lag_s(app: FastAPI) -> float:
-    runtime: StationRuntime | None = getattr(app.state, "monitor", None)
-    return runtime.lag.recent_lag_s() if runtime is not None else 0.0
+    lag: LoopLagMonitor | None = getattr(app.state, "api_lag", None)  # the API's own loop
+    return lag.recent_lag_s() if lag is not None else 0.0
 
 
 def _wrote(app: FastAPI) -> None:
     cache: SnapshotCache | None = getattr(app.state, "snapshot_cache", None)
     if cache is not None:
         cache.invalidate()
-
-
-async def _supervise(app: FastAPI, runtime: StationRuntime) -> None:
-    """Run the station; if it ends by itself, say why and make every request a 503."""
-    try:
-        await runtime.run()
-        logger.warning("the station's run ended; the API now answers 503")
-        app.state.station_error = RuntimeError("the station stopped")
-    except Exception as exc:  # logged once, shown to operators as 503
-        logger.error("the station stopped: %s", exc, exc_info=exc)
-        app.state.station_error = exc

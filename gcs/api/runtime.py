@@ -1,4 +1,4 @@
-"""The station behind ``gcs serve``: built from the settings, run inside the app's lifespan.
+"""The station behind ``gcs serve``: built from the settings, opened and run in its own thread.
 
 :func:`open_station` is an async context manager yielding a :class:`StationRuntime`: the
 station (the :class:`~gcs.station.facade.MissionFacade` the routes call), how to run it, and
@@ -66,7 +66,7 @@ class TickMonitor:
         self._last: float | None = None
         self.ticks = 0
 
-    def __call__(self, mission: Mission, now_s: float) -> None:
+    def __call__(self, mission: Mission, now_s: float) -> None:  # on the station's thread
         wall = time.perf_counter()
         if self._last is not None:
             self.intervals_s.append(wall - self._last)
@@ -79,7 +79,7 @@ class TickMonitor:
     def stats(self, window_s: float | None = None) -> dict[str, float | int]:
         """Tick count, rate and jitter (|interval - period|, ms) over the kept intervals (or
         the last ``window_s`` of wall time)."""
-        xs = list(self.intervals_s)
+        xs = list(self.intervals_s)  # one step under the GIL: read from the API's thread
         if window_s is not None:
             keep = max(2, int(window_s / self.expected_period_s))
             xs = xs[-keep:]
@@ -124,7 +124,7 @@ class LoopLagMonitor:
             return self._recent
         cut = now - window_s
         lags = []
-        for at, lag in reversed(self.lags_s):
+        for at, lag in reversed(list(self.lags_s)):  # a copy: another thread may append
             if at < cut:
                 break
             lags.append(lag)
@@ -135,7 +135,8 @@ class LoopLagMonitor:
 
     def stats(self, window_s: float | None = None) -> dict[str, float]:
         cut = -1.0 if window_s is None else time.perf_counter() - window_s
-        lags = sorted(lag * 1000.0 for t, lag in self.lags_s if t >= cut)
+        # list() copies in one step: the station's monitor is read from the API's thread
+        lags = sorted(lag * 1000.0 for t, lag in list(self.lags_s) if t >= cut)
         if not lags:
             return {}
         return {"loop_lag_p50_ms": lags[len(lags) // 2],

@@ -1,15 +1,16 @@
 """Load shedding: past its capacity the API answers a cheap 503 instead of queueing work.
 
-HTTP handling and the station's 10 Hz control loop share one event loop.  A request that is
-answered late is worse than one refused at once: it still costs the loop its full price, and a
-client that already gave up does not read the answer.  :class:`LoadShedder` (the outermost ASGI
+HTTP handling runs on the API's event loop, the station's 10 Hz control loop on its own in
+another thread (:mod:`gcs.api.bridge`); both share the interpreter.  A request that is answered
+late is worse than one refused at once: it still costs the CPU its full price, and a client
+that already gave up does not read the answer.  :class:`LoadShedder` (the outermost ASGI
 middleware) refuses a request *before* it reaches routing when
 
 * more than ``max_in_flight`` requests are already in the app, or
-* the event loop is lagging more than ``max_loop_lag_s`` (the lag monitor's median over
-  the last half second: sustained overload, not one long tick) *and* the API is what keeps it
-  busy (requests took more than ``BUSY_SHARE`` of the loop's recent time; a loop made late by
-  something else, e.g. the station starting its vehicles, is not the API's to shed),
+* the API's event loop is lagging more than ``max_loop_lag_s`` (the lag monitor's median over
+  the last half second: sustained overload, not one slow request) *and* the API is what keeps
+  it busy (requests took more than ``BUSY_SHARE`` of the loop's recent time; a loop made late
+  by something else is not the API's to shed),
 
 with ``503`` problem+json and ``Retry-After``.  Reads are shed first: a write (POST, PUT,
 DELETE) is refused only at twice both limits, and a request that was let in, read or write, is

@@ -1,10 +1,11 @@
 """The station's snapshot serialised once per control-loop tick and shared by every reader.
 
 ``GET /api/snapshot``, ``GET /api/fleet`` and every WebSocket subscriber read the same bytes
-until the station ticks again (or an operator write changes the mission: :meth:`invalidate`,
-called by :class:`gcs.api.shedding.LoadShedder` when a write finishes, so a client reads its
-own write).  Under load, N readers per tick cost one ``Mission.snapshot()``, one conversion to
-WGS84 and one ``json.dumps``, not N.
+until the station publishes a new snapshot (:attr:`gcs.api.bridge.StationBridge.version`: each
+tick and each write, so a client reads its own write; :meth:`invalidate`, called by
+:class:`gcs.api.shedding.LoadShedder` when a write finishes, renews it too).  Built on the
+API's thread from the snapshot the station's thread published.  Under load, N readers per tick
+cost one conversion to WGS84 and one ``json.dumps``, not N.
 """
 
 from __future__ import annotations
@@ -36,7 +37,9 @@ class SnapshotCache:
         self._writes += 1
 
     def _current(self) -> None:
-        ticks = getattr(self.facade, "ticks", None)  # the Station's tick counter
+        ticks = getattr(self.facade, "version", None)  # the bridge's: every tick and write
+        if not isinstance(ticks, int):
+            ticks = getattr(self.facade, "ticks", None)  # the Station's tick counter
         if not isinstance(ticks, int):  # another facade: renew at the control loop's 10 Hz
             ticks = int(time.monotonic() * 10)
         key = (ticks, self._writes)

@@ -76,8 +76,9 @@ def run_serve(args: argparse.Namespace) -> int:
     if args.no_autostart:
         overrides["autostart"] = False
     settings = load_settings(args.config, **overrides)
-    # MAVSDK's calls run in worker threads that hold the GIL while they decode; a shorter switch
-    # interval keeps the event loop (the station's ticks and the API) from waiting 5 ms slices.
+    # The station runs in its own thread beside uvicorn's (gcs.api.bridge), and MAVSDK's calls in
+    # worker threads that hold the GIL while they decode: a shorter switch interval keeps the
+    # control loop from waiting 5 ms slices for the interpreter.
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     _check_port_free(settings.host, settings.port)
     app = create_app(settings)

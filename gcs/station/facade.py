@@ -17,6 +17,11 @@ keeps:
   :class:`~gcs.errors.StoreError` when the database cannot be written (then nothing changed).
 * Reads (:meth:`snapshot`, :meth:`events`, :meth:`threat`, :meth:`decisions`) never block and
   never raise except :class:`~gcs.errors.InputError` for bad arguments.
+* Threads: a :class:`~gcs.station.station.Station` belongs to the thread and event loop that run
+  it.  ``gcs serve`` runs it in a thread of its own; the API reaches it only through
+  :class:`gcs.api.bridge.StationBridge`, which implements this protocol for the API's thread
+  (writes handed to the station's loop, reads from the snapshot it publishes every tick and
+  write, events forwarded with ``call_soon_threadsafe``).
 """
 
 from __future__ import annotations

@@ -71,9 +71,13 @@ async def get_health(
     facade = getattr(state, "facade", None)
     stopped = facade is None or getattr(state, "station_error", None) is not None
     monitor = getattr(state, "monitor", None)
+    loop = monitor.stats(window_s) if monitor is not None else {}
+    api_lag = getattr(state, "api_lag", None)  # the API thread's own event loop
+    if api_lag is not None:
+        loop.update({f"api_{k}": v for k, v in api_lag.stats(window_s).items()})
     return JsonBody({
         "status": "station-stopped" if stopped else "ok",
         "source": getattr(state, "source", "none"),
         "mission_time_s": 0.0 if facade is None else facade.snapshot().time_s,
-        "control_loop": monitor.stats(window_s) if monitor is not None else {},
+        "control_loop": loop,
     })
