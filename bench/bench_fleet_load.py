@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import gc
 import itertools
 import os
 import resource
@@ -267,10 +268,16 @@ def api_load(duration_s: float, rate: int) -> None:
     print(f"  sent {result.sent}, answered OK {result.answered} ({result.answered_rps:.0f} "
           f"req/s), errors {errors} {result.errors}, latency of the answered p50 "
           f"{result.p50_ms:.1f} ms, p99 {result.p99_ms:.1f} ms")
+    timeouts = sum(v for k, v in result.errors.items() if k == "TimeoutError")
+    shed = sum(v for k, v in result.errors.items() if k.endswith(" 503"))
+    print(f"  503 (shed) {shed}, timeouts {timeouts}, other errors {errors - shed - timeouts}")
     print(f"  control loop during the load: {float(h.get('rate_hz', 0)):.2f} Hz, jitter p50 "
           f"{float(h.get('jitter_p50_ms', 0)):.1f} ms, p99 {float(h.get('jitter_p99_ms', 0)):.1f}"
-          f" ms, event-loop lag p99 {float(h.get('loop_lag_p99_ms', 0)):.1f} ms; before the "
-          f"load (5 s): jitter p99 {float(quiet.get('jitter_p99_ms', float('nan'))):.1f} ms")
+          f" ms, event-loop lag p99: station's {float(h.get('loop_lag_p99_ms', 0)):.1f} ms, "
+          f"API's {float(h.get('api_loop_lag_p99_ms', float('nan'))):.1f} ms (one loop before "
+          f"the threads); before the load (5 s): jitter p99 "
+          f"{float(quiet.get('jitter_p99_ms', float('nan'))):.1f} ms; load average "
+          f"{os.getloadavg()[0]:.2f} at the end")
 
 
 @dataclass
@@ -329,7 +336,6 @@ async def _api_run(port: int, rate: int, duration_s: float) -> LoadResult:
 
         async def fire(i: int) -> None:
             scheduled = start + i * (1.0 / rate)
-            await asyncio.sleep(max(0.0, scheduled - time.perf_counter()))
             left = scheduled + bench_api.REQUEST_TIMEOUT_S - time.perf_counter()
             try:
                 key, ok = await asyncio.wait_for(request(i), timeout=max(left, 0.001))
@@ -340,8 +346,22 @@ async def _api_run(port: int, rate: int, duration_s: float) -> LoadResult:
             else:
                 errors[key] += 1
 
-        await asyncio.gather(*(fire(i) for i in range(n)))
+        # each request is started at its scheduled time (not n sleeping tasks made up front:
+        # their garbage-collector passes stalled this client by 100+ ms), collector frozen
+        gc.collect()
+        gc.freeze()
+        running: set[asyncio.Task[None]] = set()
+        for i in range(n):
+            delay = start + i / rate - time.perf_counter()
+            if delay > 0:
+                await asyncio.sleep(delay)
+            task = asyncio.create_task(fire(i))
+            running.add(task)
+            task.add_done_callback(running.discard)
+        if running:
+            await asyncio.wait(running)
         wall = time.perf_counter() - start
+        gc.unfreeze()
         _, payload = await client.request("GET", f"/api/health?window_s={wall:.3f}")
         health = dict(json.loads(payload)["control_loop"])
     finally:
