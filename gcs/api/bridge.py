@@ -12,8 +12,8 @@ Nothing of the station is touched from the API thread except through :class:`Sta
 
 * **writes** go to one queue on the station's loop (``loop.call_soon_threadsafe``), are applied
   there one at a time under the station's lock, in the gaps between ticks (none starts within
-  20 ms of the next tick, and they take at most 50 ms per tick; a fifth and a half of the period
-  when the simulator runs faster than real time: :meth:`StationBridge.run_writes`), and
+  20 ms of the next tick, or a fifth of the period when the simulator runs faster than real
+  time: :meth:`StationBridge.run_writes`), and
   are persisted in SQLite before the API thread sees their result (a ``concurrent.futures``
   future, awaited through ``asyncio.wrap_future``); a write that was handed over is finished
   even when its HTTP client goes away (shielded);
@@ -71,7 +71,6 @@ RuntimeFactory = Callable[[Settings, Scenario], AbstractAsyncContextManager[Stat
 
 STOP_TIMEOUT_S = 60.0  # landing the command streams and closing MAVSDK, at most
 WRITE_GUARD_S = 0.02  # no write starts this close before the control loop's next tick is due
-WRITE_BUDGET_S = 0.05  # wall time that writes may take between two ticks (then: the next gap)
 _STOPPED = "the station is not running; see the server's log for why and restart gcs serve"
 
 
@@ -123,8 +122,8 @@ class StationBridge:
 
         A write costs the station's thread far more wall time than CPU when the API's thread
         is busy: each SQLite call lets go of the GIL and the thread waits to get it back.  So
-        no write starts within ``WRITE_GUARD_S`` of the next tick, nor once writes took
-        ``WRITE_BUDGET_S`` since the last one: the tick finds its loop free.  Every write that
+        no write starts within ``WRITE_GUARD_S`` of the next tick: the tick finds its loop
+        free.  Every write that
         was handed over is applied (and persisted) or, if the station stops first, answered
         with :class:`~gcs.api.errors.StationUnavailable` without being applied."""
         try:
@@ -133,7 +132,6 @@ class StationBridge:
                 if not item.done.set_running_or_notify_cancel():
                     continue
                 await self._gate.wait_turn()
-                started = time.perf_counter()
                 try:
                     result = await item.work()
                     self.publish()
@@ -144,8 +142,6 @@ class StationBridge:
                     item.done.set_exception(exc)
                 else:
                     item.done.set_result(result)
-                finally:
-                    self._gate.spent(time.perf_counter() - started)
         finally:
             self.closed = True
             while not self._writes.empty():
@@ -310,24 +306,18 @@ class _Write(Generic[T]):
 
 
 class _TickGate:
-    """(station loop) When a write may start: not close before a tick, within a budget."""
+    """(station loop) When a write may start: not close before a tick."""
 
     def __init__(self, period_s: float) -> None:
         self.period_s = period_s
         self.guard_s = min(WRITE_GUARD_S, 0.2 * period_s)  # a simulator sped up ticks faster
-        self.budget_s = min(WRITE_BUDGET_S, 0.5 * period_s)
         self._last_tick: float | None = None
-        self._spent_s = 0.0
         self._ticked: asyncio.Event | None = None
 
     def ticked(self) -> None:
         self._last_tick = time.perf_counter()
-        self._spent_s = 0.0
         if self._ticked is not None:
             self._ticked.set()
-
-    def spent(self, seconds: float) -> None:
-        self._spent_s += seconds
 
     async def wait_turn(self) -> None:
         if self._ticked is None:
@@ -335,7 +325,7 @@ class _TickGate:
         while self._last_tick is not None:
             now = time.perf_counter()
             due = self._last_tick + self.period_s
-            if due - now > self.guard_s and self._spent_s < self.budget_s:
+            if due - now > self.guard_s:
                 return
             if now > due + self.period_s:  # the control loop is not ticking: do not wait for it
                 return

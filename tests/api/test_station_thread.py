@@ -188,11 +188,5 @@ async def test_the_write_gate_keeps_writes_out_of_the_last_20_ms_before_a_tick()
     assert not waiting.done()
     gate.ticked()  # the tick ran: the write may go
     await asyncio.wait_for(waiting, 0.05)
-    gate.spent(0.06)  # writes took their budget since that tick
-    waiting = asyncio.create_task(gate.wait_turn())
-    await asyncio.sleep(0.005)
-    assert not waiting.done()
-    gate.ticked()
-    await asyncio.wait_for(waiting, 0.05)
     gate._last_tick -= 0.5  # the control loop stopped ticking: writes do not wait for it
     await asyncio.wait_for(gate.wait_turn(), 0.01)
