@@ -270,7 +270,8 @@ def api_load(duration_s: float, rate: int) -> None:
           f"{result.p50_ms:.1f} ms, p99 {result.p99_ms:.1f} ms")
     timeouts = sum(v for k, v in result.errors.items() if k == "TimeoutError")
     shed = sum(v for k, v in result.errors.items() if k.endswith(" 503"))
-    print(f"  503 (shed) {shed}, timeouts {timeouts}, other errors {errors - shed - timeouts}")
+    print(f"  503 (shed) {shed}, timeouts {timeouts}, other errors {errors - shed - timeouts}; "
+          f"answered writes p50 {result.writes_p50_ms:.1f} ms, p99 {result.writes_p99_ms:.1f} ms")
     print(f"  control loop during the load: {float(h.get('rate_hz', 0)):.2f} Hz, jitter p50 "
           f"{float(h.get('jitter_p50_ms', 0)):.1f} ms, p99 {float(h.get('jitter_p99_ms', 0)):.1f}"
           f" ms, event-loop lag p99: station's {float(h.get('loop_lag_p99_ms', 0)):.1f} ms, "
@@ -289,6 +290,8 @@ class LoadResult:
     p99_ms: float
     answered_rps: float
     health: dict[str, Any]
+    writes_p50_ms: float = float("nan")
+    writes_p99_ms: float = float("nan")
 
 
 async def _api_run(port: int, rate: int, duration_s: float) -> LoadResult:
@@ -307,6 +310,7 @@ async def _api_run(port: int, rate: int, duration_s: float) -> LoadResult:
     rng = random.Random(6)
     auth = {"Authorization": f"Bearer {bench_api.TOKEN}"}
     latencies: list[float] = []
+    write_latencies: list[float] = []
     errors: collections.Counter[str] = collections.Counter()
     reported: list[str] = []
     keys = itertools.count()
@@ -343,6 +347,8 @@ async def _api_run(port: int, rate: int, duration_s: float) -> LoadResult:
                 key, ok = f"{type(exc).__name__}", False
             if ok:
                 latencies.append((time.perf_counter() - scheduled) * 1000.0)
+                if not key.startswith("GET"):
+                    write_latencies.append(latencies[-1])
             else:
                 errors[key] += 1
 
@@ -367,7 +373,8 @@ async def _api_run(port: int, rate: int, duration_s: float) -> LoadResult:
     finally:
         await client.close()
     return LoadResult(n, len(latencies), dict(errors), _pct(latencies, 0.5),
-                      _pct(latencies, 0.99), len(latencies) / wall, health)
+                      _pct(latencies, 0.99), len(latencies) / wall, health,
+                      _pct(write_latencies, 0.5), _pct(write_latencies, 0.99))
 
 
 def main() -> None:
