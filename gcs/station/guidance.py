@@ -28,6 +28,8 @@ if TYPE_CHECKING:
     from gcs.station.mission import Mission, UavRecord
 
 BRAKE_ACCEL_M_S2 = 2.0  # planned braking for the approach to a point
+CARROT_STALE_S = 1.0  # a dash carrot not moved for this long starts again at the UAV
+CARROT_SLACK_M = 6.0  # ... as does one this much further from the UAV than its lead
 CLAMP_WARN_EVERY_S = 10.0
 
 
@@ -41,7 +43,13 @@ def team_tracking(m: Mission) -> bool:
     return True
 
 
-def dash_setpoint(uav: UavRecord, target: EnuPoint, speed_m_s: float) -> PositionVelocitySetpoint:
+def dash_setpoint(uav: UavRecord, target: EnuPoint, speed_m_s: float,
+                  now_s: float | None = None) -> PositionVelocitySetpoint:
+    """Straight at ``speed_m_s`` toward ``target``: the position is a carrot that moves along
+    the line at exactly that speed (re-aimed at the target every tick), the velocity its
+    feed-forward.  The vehicle's mean speed is then the carrot's, whatever the age of its
+    telemetry (a position taken from telemetry each tick made a vehicle's speed depend on it:
+    9.5 m/s on the fast path, 8.6 m/s flown at 10x, for Va = 9)."""
     assert uav.tel is not None
     pos = uav.tel.position
     dx, dy = target.x_m - pos.x_m, target.y_m - pos.y_m
@@ -49,12 +57,27 @@ def dash_setpoint(uav: UavRecord, target: EnuPoint, speed_m_s: float) -> Positio
     aim = EnuPoint(target.x_m, target.y_m, uav.layer_alt_m)
     brake_m = speed_m_s * speed_m_s / (2.0 * BRAKE_ACCEL_M_S2) + 2.0
     if dist <= brake_m:
+        uav.dash_carrot = None
         heading = math.atan2(dy, dx) if dist > 0.5 else None
         return PositionVelocitySetpoint(aim, (0.0, 0.0, 0.0), heading)
-    ux, uy = dx / dist, dy / dist
-    here = EnuPoint(pos.x_m + ux * speed_m_s * 0.1, pos.y_m + uy * speed_m_s * 0.1,
-                    uav.layer_alt_m)
-    return PositionVelocitySetpoint(here, (ux * speed_m_s, uy * speed_m_s, 0.0), math.atan2(uy, ux))
+    carrot = uav.dash_carrot
+    lead_m = speed_m_s * 0.1
+    if now_s is None or carrot is None or not 0.0 <= now_s - carrot[2] <= CARROT_STALE_S or (
+        math.hypot(carrot[0] - pos.x_m, carrot[1] - pos.y_m) > lead_m + CARROT_SLACK_M
+    ):
+        cx, cy = pos.x_m + dx / dist * lead_m, pos.y_m + dy / dist * lead_m
+    else:
+        ex, ey = target.x_m - carrot[0], target.y_m - carrot[1]
+        edist = max(math.hypot(ex, ey), 1e-9)
+        step = min(speed_m_s * (now_s - carrot[2]), edist)
+        cx, cy = carrot[0] + ex / edist * step, carrot[1] + ey / edist * step
+    if now_s is not None:
+        uav.dash_carrot = (cx, cy, now_s)
+    ux, uy = target.x_m - cx, target.y_m - cy
+    un = max(math.hypot(ux, uy), 1e-9)
+    ux, uy = ux / un, uy / un
+    return PositionVelocitySetpoint(EnuPoint(cx, cy, uav.layer_alt_m),
+                                    (ux * speed_m_s, uy * speed_m_s, 0.0), math.atan2(uy, ux))
 
 
 def rejoin_point(m: Mission, uav: UavRecord) -> EnuPoint:
@@ -79,12 +102,12 @@ def setpoint_for(m: Mission, uav: UavRecord) -> PositionVelocitySetpoint | None:
             return None
         return PositionVelocitySetpoint(ref[0], ref[1], ref[2])
     if uav.role == UavRole.DISPATCHED and threat is not None:
-        return dash_setpoint(uav, threat.position, cfg.dash_speed_m_s)
+        return dash_setpoint(uav, threat.position, cfg.dash_speed_m_s, m.time_s)
     if uav.role == UavRole.INSPECTING and threat is not None:
         p = threat.position
         return PositionVelocitySetpoint(EnuPoint(p.x_m, p.y_m, uav.layer_alt_m))
     if uav.role == UavRole.RETURNING:
-        return dash_setpoint(uav, rejoin_point(m, uav), cfg.dash_speed_m_s)
+        return dash_setpoint(uav, rejoin_point(m, uav), cfg.dash_speed_m_s, m.time_s)
     return None
 
 

@@ -81,6 +81,7 @@ class UavRecord:
     last_seen_s: float | None = None
     launch_failures: int = 0
     launch_retry_at_s: float | None = None  # mission time of the next Launch after a failure
+    dash_carrot: tuple[float, float, float] | None = None  # guidance: x, y, time
 
 
 class Mission:

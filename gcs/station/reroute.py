@@ -34,7 +34,7 @@ from gcs.station.state import EventKind, MissionPhase, ThreatState
 if TYPE_CHECKING:
     from gcs.station.mission import Mission
 
-MAX_UPLOAD_RETRIES = 5  # failed uploads in a row before the station gives up
+MAX_UPLOAD_RETRIES = 5  # failed uploads in a row before a driving convoy's station gives up
 UPLOAD_BACKOFF_S = (1.0, 2.0, 4.0, 8.0)  # mission seconds before retry n (then the last again)
 MAX_HOLD_RETRIES = 10  # failed safety holds (or restarts) in a row before the station gives up
 # A Hold over a lossy link takes a few resends (each a fraction of a wall second, several mission
@@ -229,9 +229,12 @@ class RouteUploads:
                    f"{rid}: UploadMission failed: {why}; a newer one replaces it",
                    vehicle_id=rid, command="UploadMission", retry=False)
             return True
-        retry = self.failures < MAX_UPLOAD_RETRIES
+        # A driving convoy gives up after MAX_UPLOAD_RETRIES in a row; a convoy the station holds
+        # for its route is safe where it stands and keeps trying (every 8 s at most), saying so.
+        retry = self.holding or self.failures < MAX_UPLOAD_RETRIES
+        held = "; the convoy holds until it is" if self.holding else ""
         m.emit(EventKind.VEHICLE_ERROR,
-               f"{rid}: UploadMission failed: {why}" + ("; retrying" if retry else ""),
+               f"{rid}: UploadMission failed: {why}" + (f"; retrying{held}" if retry else ""),
                vehicle_id=rid, command="UploadMission", retry=retry)
         del self.pending[rid]
         # (a rover still stopping gets the route, with a start, once it holds)

@@ -136,3 +136,27 @@ async def test_without_a_fault_the_reroute_goes_up_while_the_convoy_drives(
     assert _stages(run) == []
     assert min(_clearance_m(c[1], c[2]) for c in run.recorder.convoy) >= 0.0
     assert run.station.snapshot().phase.value == "complete"
+
+
+async def test_a_held_convoy_keeps_retrying_its_route_past_the_driving_budget(
+    tmp_path: Path,
+) -> None:
+    """Refused for 90 s: far more failures in a row than a driving convoy's budget (5).  Held
+    where it is safe, the station keeps trying (every 8 s at most) instead of leaving the convoy
+    parked for good, and it goes on once the rover takes the route."""
+    from gcs.station.reroute import MAX_UPLOAD_RETRIES, UPLOAD_BACKOFF_S
+
+    run, fault = await _fly(tmp_path, refuse_s=90.0)
+    errors = [e for e in run.station.events(EventKind.VEHICLE_ERROR, limit=1000)
+              if e.data.get("command") == "UploadMission"]
+    stages = _stages(run)
+    assert [s for _, s in stages] == ["holding", "confirmed"]
+    held_s, confirmed_s = stages[0][0], stages[1][0]
+    while_held = [e for e in errors if e.time_s >= held_s]
+    assert len(while_held) > MAX_UPLOAD_RETRIES + 1
+    assert all(e.data["retry"] for e in while_held)
+    assert all("the convoy holds" in e.message for e in while_held)
+    gaps = [b.time_s - a.time_s for a, b in itertools.pairwise(while_held)]
+    assert max(gaps) <= UPLOAD_BACKOFF_S[-1] + 0.25
+    assert confirmed_s >= fault.since_s + fault.refuse_s
+    _kept_out_stood_still_never_backed_up(run, held_s, confirmed_s)
