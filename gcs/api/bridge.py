@@ -114,7 +114,7 @@ class StationBridge:
         """(once the station's loop has ended) Answer every write still waiting: not applied."""
         for item in list(self._pending):
             with contextlib.suppress(concurrent.futures.InvalidStateError, RuntimeError):
-                if item.done.set_running_or_notify_cancel():
+                if item.done.running() or item.done.set_running_or_notify_cancel():
                     item.done.set_exception(StationUnavailable(_STOPPED))
 
     async def run_writes(self) -> None:
@@ -123,16 +123,16 @@ class StationBridge:
         A write costs the station's thread far more wall time than CPU when the API's thread
         is busy: each SQLite call lets go of the GIL and the thread waits to get it back.  So
         no write starts within ``WRITE_GUARD_S`` of the next tick: the tick finds its loop
-        free.  Every write that
-        was handed over is applied (and persisted) or, if the station stops first, answered
-        with :class:`~gcs.api.errors.StationUnavailable` without being applied."""
+        free.  Every write that was handed over is applied (and persisted) or, if the station
+        stops first, answered with :class:`~gcs.api.errors.StationUnavailable` without being
+        applied."""
         try:
             while True:
                 item = await self._writes.get()
                 if not item.done.set_running_or_notify_cancel():
                     continue
-                await self._gate.wait_turn()
                 try:
+                    await self._gate.wait_turn()
                     result = await item.work()
                     self.publish()
                 except asyncio.CancelledError:

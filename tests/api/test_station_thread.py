@@ -190,3 +190,41 @@ async def test_the_write_gate_keeps_writes_out_of_the_last_20_ms_before_a_tick()
     await asyncio.wait_for(waiting, 0.05)
     gate._last_tick -= 0.5  # the control loop stopped ticking: writes do not wait for it
     await asyncio.wait_for(gate.wait_turn(), 0.01)
+
+
+class _FakeMission:
+    def snapshot(self) -> object:
+        return object()
+
+
+class _FakeStation:
+    def __init__(self) -> None:
+        self.mission = _FakeMission()
+        self.reports = 0
+
+    async def report_threat(self, *args: object) -> str:
+        self.reports += 1
+        return "T1"
+
+
+async def test_a_write_waiting_for_its_turn_when_the_station_stops_is_refused_not_lost(
+) -> None:
+    loop = asyncio.get_running_loop()
+    station = _FakeStation()
+    bridge = StationBridge(station, loop, 0.1)  # type: ignore[arg-type]
+    bridge.attach(loop)
+    writes = asyncio.create_task(bridge.run_writes())
+    first: object = await asyncio.wait_for(bridge.report_threat(EnuPoint(0.0, 0.0)), 1.0)
+    assert first == "T1"
+    bridge._gate.ticked()
+    assert bridge._gate._last_tick is not None
+    bridge._gate._last_tick -= 0.09  # a tick is due in 10 ms: the next write waits for it
+    write = asyncio.ensure_future(bridge.report_threat(EnuPoint(0.0, 0.0)))
+    await asyncio.sleep(0.005)
+    assert not write.done()
+    writes.cancel()  # the station stops
+    with pytest.raises(StationUnavailable):
+        await asyncio.wait_for(write, 1.0)
+    assert station.reports == 1  # the refused write was not applied
+    with pytest.raises(StationUnavailable):  # and later ones are refused at once
+        await asyncio.wait_for(bridge.report_threat(EnuPoint(0.0, 0.0)), 1.0)
