@@ -45,7 +45,7 @@ class Settings(BaseSettings):
     # without connect: "builtin" = the MAVLink simulator (python -m sitl) flown through MAVSDK;
     # "fast" = in-process simulated vehicles (no MAVLink), for demos and tests on small machines
     backend: Literal["builtin", "fast"] = "builtin"
-    speedup: float = Field(default=1.0, gt=0, le=100)  # simulators only
+    speedup: float = Field(default=1.0, gt=0, le=100)  # built-in or attached simulator
     autostart: bool = True  # start the escort as soon as the station runs
     api_token: SecretStr | None = None  # the operator's bearer token (generated if unset)
     cors_origins: Annotated[list[str], NoDecode] = Field(default_factory=list)  # empty: CORS off

@@ -240,7 +240,10 @@ async def open_station(settings: Settings, scenario: Scenario) -> AsyncIterator[
 
     async with open_fleet(settings.connect, scenario.frame()) as fleet:
         named = _name_attached(list(fleet.vehicles), scenario)
-        runtime = _build(scenario, settings, named, VehicleClock(0.1, 1.0))
+        # The vehicles' clock runs at the attached simulator's speed-up (1 for real vehicles):
+        # the control loop ticks at 10 Hz of vehicle time and a vehicle clock that runs ahead
+        # of the wall clock times it is taken for a corrupt one (re-anchored).
+        runtime = _build(scenario, settings, named, VehicleClock(0.1, settings.speedup))
         try:
             await wait_for_fleet(runtime.station)
             yield runtime

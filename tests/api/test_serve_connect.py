@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -28,10 +29,19 @@ def test_serve_attaches_to_running_vehicles_and_flies_them(tmp_path: Path) -> No
             assert line, "the simulator stopped before printing its addresses"
             addresses += [w.replace("tcp://", "tcpout://") for w in line.split()
                           if w.startswith("tcp://")]
-        with running_server(tmp_path, args=("--connect", *addresses)) as srv:
+        with running_server(tmp_path, args=("--connect", *addresses, "--speedup", "3")) as srv:
             assert srv.get("/api/mission")["station"] == "attached: 5 vehicles"
             srv.wait_for("the team to form", lambda: srv.get("/api/snapshot")["phase"]
                          == "escorting", timeout_s=60)
+            # the mission clock is the vehicles' (3x the wall clock), and the control loop
+            # ticks at 10 Hz of it: 30 ticks per wall second
+            h0, wall0 = srv.get("/api/health"), time.monotonic()
+            time.sleep(3.0)
+            h1, wall1 = srv.get("/api/health"), time.monotonic()
+            mission_s = h1["mission_time_s"] - h0["mission_time_s"]
+            ticks = h1["control_loop"]["ticks"] - h0["control_loop"]["ticks"]
+            assert 2.4 <= mission_s / (wall1 - wall0) <= 3.3
+            assert 8.0 <= ticks / mission_s <= 11.0, (ticks, mission_s)
             fleet = srv.get("/api/fleet")
             assert [u["id"] for u in fleet] == ["uav-1", "uav-2", "uav-3", "uav-4"]
             assert all(u["in_air"] and u["link_ok"] for u in fleet)
