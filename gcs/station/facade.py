@@ -14,7 +14,10 @@ keeps:
   the geofence, an index out of range, a threat already resolved),
   :class:`~gcs.errors.PlanningError` when the request is well formed but cannot be met
   (e.g. a route edit that leaves no route),
-  :class:`~gcs.errors.StoreError` when the database cannot be written (then nothing changed).
+  :class:`~gcs.errors.StoreError` when the database cannot be written: the write is then
+  not acknowledged, but not forgotten either (a reported threat is safety input): the station
+  keeps it, acts on it, and saves it, in order, with the next write that succeeds; a retry with
+  the same idempotency key returns it once it is saved (it is never reported twice).
 * Reads (:meth:`snapshot`, :meth:`events`, :meth:`threat`, :meth:`decisions`) never block and
   never raise except :class:`~gcs.errors.InputError` for bad arguments.
 * Threads: a :class:`~gcs.station.station.Station` belongs to the thread and event loop that run

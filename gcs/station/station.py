@@ -19,7 +19,7 @@ import logging
 import math
 from collections.abc import AsyncIterator, Callable, Mapping, Sequence
 
-from gcs.errors import GcsError, InputError, VehicleError
+from gcs.errors import GcsError, InputError, StoreError, VehicleError
 from gcs.geo import EnuPoint, LocalFrame
 from gcs.station.actions import (
     Follow,
@@ -31,7 +31,7 @@ from gcs.station.actions import (
     VehicleCommand,
 )
 from gcs.station.clock import MissionClock
-from gcs.station.mission import Mission
+from gcs.station.mission import Mission, Outputs
 from gcs.station.resume import restore_mission
 from gcs.station.state import (
     CommandKind,
@@ -80,6 +80,8 @@ class Station:
         self.stop_when = stop_when
         self._lock = asyncio.Lock()
         self._subscribers: list[asyncio.Queue[Event | None]] = []
+        self._unsaved: Outputs | None = None  # what a failed store write could not save
+        self._store_error: str | None = None  # the control loop's store failure, if it lasts
         self._setpoints: dict[str, Follow] = {}
         self._queues: dict[str, list[VehicleCommand]] = {v: [] for v in self.vehicles}
         self._wake: dict[str, asyncio.Event] = {v: asyncio.Event() for v in self.vehicles}
@@ -118,7 +120,7 @@ class Station:
                 self.mission.tick(now)
                 for hook in self.hooks:
                     hook(self.mission, now)
-                self._commit()
+                self._commit_or_log()
                 self.ticks += 1
             await self._send_setpoints()
             if self.stop_when is not None and self.stop_when(self.mission):
@@ -190,22 +192,42 @@ class Station:
                 return
             async with self._lock:
                 self.mission.on_command_failed(cmd, str(exc) or "timed out")
-                self._commit()
+                self._commit_or_log()
         else:
             if not isinstance(cmd, Follow):
                 async with self._lock:
                     self.mission.on_command_done(cmd)
-                    self._commit()
+                    self._commit_or_log()
 
     def _commit(self) -> None:
-        """Persist what the mission produced, then publish events and queue commands."""
+        """Persist what the mission produced, then publish events and queue commands.
+
+        When the database cannot be written, the vehicles are still flown (the commands are
+        queued: a hold or a dispatch does not wait for a disk), what was not saved is kept, in
+        order, and saved first by the next commit that succeeds, and :class:`StoreError` is
+        raised to the caller (an operator's write is then not acknowledged; the control loop
+        logs it and flies on)."""
         out = self.mission.drain()
+        if self._unsaved is not None:
+            old, self._unsaved = self._unsaved, None
+            out = Outputs(old.events + out.events, old.threats + out.threats,
+                          old.decisions + out.decisions, {**old.meta, **out.meta}, out.commands)
         stored: list[Event] = []
+        failed: StoreError | None = None
         if out.events or out.threats or out.decisions or out.meta:
-            stored = self.store.write(out.events, out.threats, out.decisions, out.meta)
+            try:
+                stored = self.store.write(out.events, out.threats, out.decisions, out.meta)
+            except StoreError as exc:
+                failed = exc
+                self._unsaved = Outputs(out.events, out.threats, out.decisions, out.meta)
         for ev in stored:
             self._publish(ev)
-        for cmd in out.commands:
+        self._queue(out.commands)
+        if failed is not None:
+            raise failed
+
+    def _queue(self, commands: list[VehicleCommand]) -> None:
+        for cmd in commands:
             vid = cmd.vehicle_id
             if vid not in self._queues:
                 continue
@@ -220,6 +242,23 @@ class Station:
             else:
                 self._queues[vid].append(cmd)
                 self._wake[vid].set()
+
+    def _commit_or_log(self) -> None:
+        """A commit of the station's own (a tick, a command's outcome): a database that cannot
+        be written is logged once per outage, and the station flies on."""
+        try:
+            self._commit()
+        except StoreError as exc:
+            self._store_failed(exc)
+        else:
+            self._store_error = None
+
+    def _store_failed(self, exc: StoreError) -> None:
+        if self._store_error is None:
+            log.error("%s; the station flies on and keeps what it could not save (%d events) "
+                      "until the database can be written again", exc,
+                      len(self._unsaved.events) if self._unsaved else 0)
+        self._store_error = str(exc)
 
     def _publish(self, ev: Event) -> None:
         for q in list(self._subscribers):
@@ -293,6 +332,11 @@ class Station:
                 known = self.store.threat_by_idempotency_key(idempotency_key)
                 if known is not None:
                     return self.mission.threats.get(known.threat_id, known)
+                held = next((t for t in self.mission.threats.values()
+                             if t.idempotency_key == idempotency_key), None)
+                if held is not None:  # reported before, not saved yet (the store failed)
+                    self._commit()  # saved now, or StoreError again: still not acknowledged
+                    return self.mission.threats[held.threat_id]
             threat = self.mission.report_threat(position, note, idempotency_key, source)
             self._commit()
             return threat
