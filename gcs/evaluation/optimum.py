@@ -56,8 +56,9 @@ import mmap
 import os
 import struct
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -66,6 +67,7 @@ from gcs.planner.dispatch import DispatchDecision
 from gcs.scenario import Scenario
 from gcs.station.config import MissionConfig
 from gcs.station.mission import Mission
+from gcs.station.scenario_run import FastRun
 from gcs.station.state import ThreatState
 
 _SHARED = struct.Struct("<qdqqqdq")  # best_u, best_fuel, leaves, pruned, frontier, deadline, nodes
@@ -279,14 +281,25 @@ def branch_and_bound(
     wall0 = time.monotonic()
     seed_key = seed.key if seed is not None else (len(scenario.threats) + 1, math.inf)
     shared = _Shared(seed_key, wall0 + budget_s)
+    chunks = forked_tree(lambda fd: _search_root(scenario, shared, fd, max_deviations),
+                         "the search")
+    return search_result(chunks, seed_key, tuple(seed_sequence), "seq", shared, wall0)
+
+
+def forked_tree(root: Callable[[int], None], what: str) -> list[dict[str, Any]]:
+    """Run ``root(write_fd)`` in a forked process, the root of a search tree whose processes
+    write one JSON line per leaf, frontier node or error to ``write_fd``; return every line.
+
+    POSIX only.  A process of the tree never returns to the caller: an exception is written as
+    an ``error`` line (raised here as RuntimeError naming ``what``) and the process exits."""
     read_fd, write_fd = os.pipe()
     pid = os.fork()
-    if pid == 0:  # the root of the search tree
+    if pid == 0:  # the root of the tree
         os.close(read_fd)
         code = 0
         try:
-            _search_root(scenario, shared, write_fd, max_deviations)
-        except BaseException as exc:  # a child of the search must never return to the caller
+            root(write_fd)
+        except BaseException as exc:  # a process of the tree must never return to the caller
             os.write(write_fd, (json.dumps({"kind": "error", "error": repr(exc)}) + "\n").encode())
             code = 1
         os._exit(code)
@@ -298,13 +311,21 @@ def branch_and_bound(
     os.waitpid(pid, 0)
     errors = [c for c in chunks if c["kind"] == "error"]
     if errors:
-        raise RuntimeError(f"the search failed: {errors[0]['error']}")
+        raise RuntimeError(f"{what} failed: {errors[0]['error']}")
+    return chunks
+
+
+def search_result(
+    chunks: list[dict[str, Any]], best_key: tuple[int, float], best_seq: tuple[str, ...],
+    sequence_field: str, shared: _Shared, wall0: float,
+) -> SearchResult:
+    """The best leaf (better than ``best_key``, the seed) and the proven lower bound of a tree's
+    lines; ``sequence_field`` names the leaf's UAV sequence."""
     leaves = [c for c in chunks if c["kind"] == "leaf"]
-    best_key, best_seq = seed_key, tuple(seed_sequence)
     for c in leaves:
         key = (int(c["late"]), float(c["fuel"]))
         if key < best_key:
-            best_key, best_seq = key, tuple(c["seq"])
+            best_key, best_seq = key, tuple(c[sequence_field])
     frontier = [c for c in chunks if c["kind"] == "frontier" and int(c["late"]) <= best_key[0]]
     lower = min([best_key[1]] + [float(c["lb"]) for c in frontier])
     v = shared.get()
@@ -315,16 +336,23 @@ def branch_and_bound(
     )
 
 
-def _search_root(scenario: Scenario, shared: _Shared, out_fd: int,
-                 max_deviations: int | None) -> None:
-    import logging
+class TreeChooser(Protocol):
+    """What :func:`fly_tree_root` needs of a search tree's chooser."""
 
-    logging.disable(logging.INFO)
-    run = prepare(scenario)
-    bound = NodeBound(scenario, run.config)
-    chooser = _Branching(shared, out_fd, bound, max_deviations)
+    mission: Mission | None
+    start_s: float | None
+
+    def prune_if_beaten(self) -> None: ...
+
+
+def fly_tree_root(
+    scenario: Scenario, run: FastRun, chooser: TreeChooser, shared: _Shared
+) -> RunOutcome:
+    """Fly the root run with ``chooser`` in the dispatcher (it forks at decisions; every process
+    comes back here and flies to its own end, pruned between decisions); the outcome of this
+    process's leaf, with the shared incumbent improved by it."""
     chooser.mission = run.station.mission
-    run.station.mission.dispatcher.chooser = chooser
+    run.station.mission.dispatcher.chooser = chooser  # type: ignore[assignment]
     player = run.player
 
     def hook(m: Mission, now_s: float) -> None:
@@ -341,5 +369,16 @@ def _search_root(scenario: Scenario, shared: _Shared, out_fd: int,
         v[0], v[1] = out.key
         shared.put(v)
     shared.bump(2)
+    return out
+
+
+def _search_root(scenario: Scenario, shared: _Shared, out_fd: int,
+                 max_deviations: int | None) -> None:
+    import logging
+
+    logging.disable(logging.INFO)
+    run = prepare(scenario)
+    chooser = _Branching(shared, out_fd, NodeBound(scenario, run.config), max_deviations)
+    out = fly_tree_root(scenario, run, chooser, shared)
     chooser.record("leaf", late=out.uninspected, fuel=out.max_fuel_kg,
                    assignments=list(out.assignments))

@@ -40,8 +40,15 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from gcs.evaluation.fastrun import RunOutcome, fly, outcome_of, prepare
-from gcs.evaluation.optimum import NodeBound, SearchResult, _Shared
+from gcs.evaluation.fastrun import RunOutcome, prepare
+from gcs.evaluation.optimum import (
+    NodeBound,
+    SearchResult,
+    _Shared,
+    fly_tree_root,
+    forked_tree,
+    search_result,
+)
 from gcs.planner import baselines
 from gcs.planner.dispatch import DispatchDecision
 from gcs.scenario import Scenario
@@ -152,30 +159,14 @@ def evaluate_scenario(
     POSIX only (``fork``).  ``budget_s=math.inf`` searches until the tree is exhausted.
     """
     wall0 = time.monotonic()
-    shared = _Shared((len(scenario.threats) + 1, math.inf), wall0 + budget_s)
-    read_fd, write_fd = os.pipe()
-    pid = os.fork()
-    if pid == 0:  # the root of the tree
-        os.close(read_fd)
-        code = 0
-        try:
-            _root(scenario, shared, write_fd, list(policies))
-        except BaseException as exc:  # a process of the tree must never return to the caller
-            os.write(write_fd, (json.dumps({"kind": "error", "error": repr(exc)}) + "\n").encode())
-            code = 1
-        os._exit(code)
-    os.close(write_fd)
-    chunks = []
-    with os.fdopen(read_fd, "rb") as r:
-        for line in r:
-            chunks.append(json.loads(line))
-    os.waitpid(pid, 0)
-    errors = [c for c in chunks if c["kind"] == "error"]
-    if errors:
-        raise RuntimeError(f"the policy tree failed: {errors[0]['error']}")
-    leaves = [c for c in chunks if c["kind"] == "leaf"]
+    no_result = (len(scenario.threats) + 1, math.inf)
+    shared = _Shared(no_result, wall0 + budget_s)
+    chunks = forked_tree(lambda fd: _root(scenario, shared, fd, list(policies)),
+                         "the policy tree")
     runs: dict[str, RunOutcome] = {}
-    for c in leaves:
+    for c in chunks:
+        if c["kind"] != "leaf":
+            continue
         for label in c["labels"]:
             runs[label] = RunOutcome(
                 fuel_used_kg=c["fuel_used_kg"], max_fuel_kg=c["fuel"], uninspected=c["late"],
@@ -184,20 +175,7 @@ def evaluate_scenario(
     missing = [p for p in policies if p not in runs]
     if missing:
         raise RuntimeError(f"the policy tree lost the runs of {', '.join(missing)}")
-    best_key: tuple[int, float] = (len(scenario.threats) + 1, math.inf)
-    best_seq: tuple[str, ...] = ()
-    for c in leaves:
-        key = (int(c["late"]), float(c["fuel"]))
-        if key < best_key:
-            best_key, best_seq = key, tuple(c["assignments"])
-    frontier = [c for c in chunks if c["kind"] == "frontier" and int(c["late"]) <= best_key[0]]
-    lower = min([best_key[1]] + [float(c["lb"]) for c in frontier])
-    v = shared.get()
-    search = SearchResult(
-        best_key=best_key, best_sequence=best_seq, lower_bound_kg=lower, exact=not frontier,
-        leaves=len(leaves), pruned=int(v[3]), frontier=int(v[4]), nodes=int(v[6]),
-        wall_s=time.monotonic() - wall0,
-    )
+    search = search_result(chunks, no_result, (), "assignments", shared, wall0)
     return ScenarioResult(runs, search)
 
 
@@ -206,24 +184,7 @@ def _root(scenario: Scenario, shared: _Shared, out_fd: int, policies: list[str])
     run = prepare(scenario)
     run.station.hooks.remove(run.recorder)  # samples for a report: not needed here
     chooser = _Tree(shared, out_fd, NodeBound(scenario, run.config), policies)
-    chooser.mission = run.station.mission
-    run.station.mission.dispatcher.chooser = chooser
-    player = run.player
-
-    def hook(m: Mission, now_s: float) -> None:
-        chooser.start_s = player.start_s
-        if m.decisions:
-            chooser.prune_if_beaten()
-
-    run.station.hooks.append(hook)
-    asyncio.run(fly(run))
-    out = outcome_of(run.station.mission, scenario, run.player.start_s)
-    inc = shared.incumbent()
-    if out.key < inc:
-        v = shared.get()
-        v[0], v[1] = out.key
-        shared.put(v)
-    shared.bump(2)
+    out = fly_tree_root(scenario, run, chooser, shared)
     chooser.record("leaf", late=out.uninspected, fuel=out.max_fuel_kg,
                    fuel_used_kg=out.fuel_used_kg, assignments=list(out.assignments),
                    threats=list(out.assigned_threats), end_time_s=out.end_time_s,
