@@ -62,7 +62,13 @@ from gcs.station.state import (
     MissionSnapshot,
     Threat,
 )
-from gcs.station.station import SUBSCRIBER_BACKLOG, Station, check_page, query_events
+from gcs.station.station import (
+    SUBSCRIBER_BACKLOG,
+    Station,
+    check_page,
+    fan_out,
+    query_events,
+)
 from gcs.station.store import MissionStore
 
 log = logging.getLogger(__name__)
@@ -182,13 +188,7 @@ class StationBridge:
             reader.close()
 
     def _fan_out(self, ev: Event | None) -> None:
-        for q in list(self._subscribers):
-            try:
-                q.put_nowait(ev)
-            except asyncio.QueueFull:  # too far behind: its iterator ends (it can page events)
-                self._subscribers.remove(q)
-                q.get_nowait()
-                q.put_nowait(None)
+        fan_out(self._subscribers, ev)
         if ev is None:
             self._subscribers.clear()
 

@@ -261,13 +261,7 @@ class Station:
         self._store_error = str(exc)
 
     def _publish(self, ev: Event) -> None:
-        for q in list(self._subscribers):
-            try:
-                q.put_nowait(ev)
-            except asyncio.QueueFull:  # too far behind: its iterator ends (it can page events)
-                self._subscribers.remove(q)
-                q.get_nowait()
-                q.put_nowait(None)
+        fan_out(self._subscribers, ev)
 
     # ---- MissionFacade: reads --------------------------------------------------------------
 
@@ -393,6 +387,18 @@ def check_page(offset: int, limit: int) -> None:
         raise InputError("offset must be 0 or more")
     if not 1 <= limit <= 1000:
         raise InputError("limit must be between 1 and 1000")
+
+
+def fan_out(subscribers: list[asyncio.Queue[Event | None]], ev: Event | None) -> None:
+    """Offer ``ev`` to every subscriber's bounded queue; one that is full (too far behind) is
+    dropped and its iterator ends (it can page the event log)."""
+    for q in list(subscribers):
+        try:
+            q.put_nowait(ev)
+        except asyncio.QueueFull:
+            subscribers.remove(q)
+            q.get_nowait()
+            q.put_nowait(None)
 
 
 def query_events(

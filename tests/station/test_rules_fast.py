@@ -120,17 +120,14 @@ async def test_hold_switches_to_static_orbits_and_resume_drives_on(tmp_path: Pat
     assert run.station.snapshot().convoy.position.x_m > marks["x_held"] + 100.0
 
 
-async def test_a_refused_launch_is_retried_and_the_uav_joins_when_it_is_accepted(
-    tmp_path: Path,
-) -> None:
-    """uav-2 refuses its first launches (DENIED) and accepts one after ~3 s of mission time:
-    the retries (back-off 2 s, then 4 s) get it up and the team forms with all three."""
-    s = scenario_with("figure12", {"uav_count = 2": "uav_count = 3"})
+async def _uav2_refuses_until(s, tmp_path: Path, accept_at_s: float):  # type: ignore[no-untyped-def]
+    """Fly ``s`` with uav-2 refusing every command (DENIED) until ``accept_at_s`` of mission
+    time; the run and uav-2's vehicle-error events."""
     run = build_fast_station(s, tmp_path / "m.sqlite")
     run.vehicles["uav-2"].deny_commands = True
 
     def accept_later(m, now_s: float) -> None:  # type: ignore[no-untyped-def]
-        if now_s >= 3.0:
+        if now_s >= accept_at_s:
             run.vehicles["uav-2"].deny_commands = False
 
     run.station.hooks.append(accept_later)
@@ -138,6 +135,16 @@ async def test_a_refused_launch_is_retried_and_the_uav_joins_when_it_is_accepted
     await run.station.run()
     errors = [e for e in run.station.events(EventKind.VEHICLE_ERROR)
               if e.data.get("vehicle_id") == "uav-2"]
+    return run, errors
+
+
+async def test_a_refused_launch_is_retried_and_the_uav_joins_when_it_is_accepted(
+    tmp_path: Path,
+) -> None:
+    """uav-2 refuses its first launches (DENIED) and accepts one after ~3 s of mission time:
+    the retries (back-off 2 s, then 4 s) get it up and the team forms with all three."""
+    s = scenario_with("figure12", {"uav_count = 2": "uav_count = 3"})
+    run, errors = await _uav2_refuses_until(s, tmp_path, 3.0)
     assert [e.data["retry"] for e in errors] == [True, True]  # refused at t = 0 and t = 2
     assert errors[0].time_s < 0.25 and 2.0 <= errors[1].time_s - errors[0].time_s <= 2.25
     teams = [e.data["team"] for e in run.station.events(EventKind.TEAM_FORMED)]
@@ -178,18 +185,7 @@ async def test_a_uav_whose_launch_is_being_retried_does_not_hold_back_the_team(
     clean = await _run(s, tmp_path / "clean")
     clean_formed = clean.station.events(EventKind.TEAM_FORMED)[0].time_s
 
-    run = build_fast_station(s, tmp_path / "m.sqlite")
-    run.vehicles["uav-2"].deny_commands = True
-
-    def accept_later(m, now_s: float) -> None:  # type: ignore[no-untyped-def]
-        if now_s >= 10.0:
-            run.vehicles["uav-2"].deny_commands = False
-
-    run.station.hooks.append(accept_later)
-    await start_escort(run.station)
-    await run.station.run()
-    errors = [e for e in run.station.events(EventKind.VEHICLE_ERROR)
-              if e.data.get("vehicle_id") == "uav-2"]
+    run, errors = await _uav2_refuses_until(s, tmp_path, 10.0)
     assert [e.data["retry"] for e in errors] == [True, True, True]  # t = 0, 2, 6
     formed = run.station.events(EventKind.TEAM_FORMED)
     assert formed[0].data["team"] == ["uav-1", "uav-3"]
