@@ -34,6 +34,7 @@ class ConvoyTracker:
         # from ``route`` while a re-route is not yet on them
         self.driven_route: tuple[EnuPoint, ...] = tuple(config.route)
         self._safe: tuple[object, float | None] | None = None
+        self._driven: tuple[tuple[EnuPoint, ...], Route | None] | None = None
         self.started = False
         self.holding = False
         self.arrived = False
@@ -98,9 +99,15 @@ class ConvoyTracker:
         sub = route.sub_route(self.progress_m)
         return tuple(EnuPoint(float(x), float(y)) for x, y in sub.waypoints_m)
 
+    def _driven_planner(self) -> Route | None:
+        """The planner's polyline of ``driven_route`` (built once per route: read every tick)."""
+        if self._driven is None or self._driven[0] is not self.driven_route:
+            self._driven = (self.driven_route, planner_route(self.driven_route))
+        return self._driven[1]
+
     def driven_progress_m(self) -> float:
         """The convoy's arc length along the route its rovers drive."""
-        driven = planner_route(self.driven_route)
+        driven = self._driven_planner()
         if driven is None:
             return 0.0
         arc, _ = driven.project([[self.position.x_m, self.position.y_m]])
@@ -116,7 +123,7 @@ class ConvoyTracker:
         key = (self.driven_route, self.route, circles)
         if self._safe is not None and self._safe[0] == key:
             return self._safe[1]
-        driven, planned = planner_route(self.driven_route), self._route
+        driven, planned = self._driven_planner(), self._route
         found: float | None = None
         if driven is not None and planned is not None and circles and (
             self.driven_route != self.route
