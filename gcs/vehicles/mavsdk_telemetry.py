@@ -46,6 +46,7 @@ MAX_RANGE_M = 100_000.0  # horizontally from the mission origin, vertically from
 MAX_SPEEDUP = 1000.0  # the fastest a simulated vehicle's clock may run against the wall clock
 MAX_CLOCK_STEP_S = 10.0  # vehicle seconds a clock may move ahead beyond that
 M_PER_DEG = 111_320.0
+NO_FIX = "no position fix (latitude and longitude 0)"
 
 
 class PositionGate:
@@ -63,7 +64,10 @@ class PositionGate:
         why = self._impossible_position(f, home_alt_m) or self._clock_step(int(f["time_boot_ms"]))
         if why is None:
             return True
-        level = logging.DEBUG if why in self._warned else logging.WARNING
+        # No fix yet is what every vehicle reports right after boot: said (once) at INFO; the
+        # impossible values are warnings
+        first = logging.INFO if why == NO_FIX else logging.WARNING
+        level = logging.DEBUG if why in self._warned else first
         self._warned.add(why)
         logger.log(level, "%s: dropping an impossible GLOBAL_POSITION_INT (%s): %s",
                    self._vehicle_id, why, {k: f.get(k) for k in ("time_boot_ms", "lat", "lon",
@@ -73,7 +77,7 @@ class PositionGate:
     def _impossible_position(self, f: dict[str, Any], home_alt_m: float | None) -> str | None:
         lat_e7, lon_e7 = int(f["lat"]), int(f["lon"])
         if lat_e7 == 0 and lon_e7 == 0:
-            return "no position fix (latitude and longitude 0)"
+            return NO_FIX
         if abs(lat_e7) > 900_000_000 or abs(lon_e7) > 1_800_000_000:
             return "coordinates out of range"
         d_lon = (lon_e7 / 1e7 - self._origin.lon_deg + 180.0) % 360.0 - 180.0

@@ -236,3 +236,21 @@ async def test_impossible_positions_keep_the_previous_snapshot() -> None:
     cache.on_message(position_msg(near, 2_000))  # far but possible: taken
     snap = cache._snapshot()
     assert snap is not None and 50_000 < snap.position.y_m < 60_000
+
+
+async def test_no_fix_yet_is_said_once_at_info_and_impossible_values_are_warnings(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    """Every vehicle reports lat = lon = 0 right after boot (no fix yet): a new user's first
+    screen should not be a warning per vehicle.  Dropped all the same."""
+    cache = make_cache()
+    with caplog.at_level("DEBUG", logger="gcs.vehicles.mavsdk_telemetry"):
+        for t_ms in (100, 200, 300):
+            cache.on_message(position_msg(GeoPoint(0.0, 0.0, ORIGIN.alt_m), t_ms))
+        assert cache._snapshot() is None
+        far = GeoPoint(ORIGIN.lat_deg + 5.0, ORIGIN.lon_deg, ORIGIN.alt_m)  # ~550 km
+        cache.on_message(position_msg(far, 400))
+    drops = [(r.levelname, r.getMessage()) for r in caplog.records
+             if "dropping" in r.getMessage()]
+    assert [level for level, _ in drops] == ["INFO", "DEBUG", "DEBUG", "WARNING"]
+    assert "no position fix" in drops[0][1] and "100 km" in drops[3][1]
