@@ -146,6 +146,32 @@ def _e7(deg: float) -> int:
     return round(deg * 1e7)
 
 
+# Frames that differ only in how x/y are carried (float degrees vs degE7): the same on download.
+_FRAME_FAMILY = {0: 0, 5: 0, 3: 3, 6: 3, 10: 10, 11: 10}
+
+
+def same_mission(sent: Sequence[MissionItemSpec], got: Sequence[MissionItemSpec]) -> bool:
+    """Whether a mission read back from a vehicle is the one uploaded: the same number of items
+    and, from item 1 on (item 0 is ArduPilot's home, which the vehicle fills in itself), the same
+    commands at the same places (lat/lon to 1e-7 degrees, altitude to 1 cm) and the same speed
+    in a DO_CHANGE_SPEED.  A NAV item's other parameters are not compared: ArduPilot stores
+    some of them packed and reads them back rounded."""
+    if len(sent) != len(got):
+        return False
+    for a, b in zip(sent[1:], got[1:], strict=True):
+        if a.seq != b.seq or a.command != b.command:
+            return False
+        if _FRAME_FAMILY.get(a.frame, a.frame) != _FRAME_FAMILY.get(b.frame, b.frame):
+            return False
+        if a.command == MAV_CMD_DO_CHANGE_SPEED:
+            if not math.isclose(a.param2, b.param2, rel_tol=1e-5, abs_tol=1e-3):
+                return False
+            continue
+        if a.x != b.x or a.y != b.y or not math.isclose(a.z, b.z, abs_tol=0.01):
+            return False
+    return True
+
+
 def waypoint_ahead(start: EnuPoint, waypoints: Sequence[EnuPoint], here: EnuPoint) -> int:
     """Index of the first of ``waypoints`` not yet passed by a vehicle now at ``here`` that was
     at ``start`` (ahead of which the waypoints begin) when it was given them: ``here`` is

@@ -34,7 +34,7 @@ from mavsdk.plugins.telemetry import Telemetry as TelemetryPlugin
 from gcs.errors import VehicleError, VehicleTimeout
 from gcs.geo import GeoPoint, LocalFrame
 from gcs.vehicles import mavsdk_errors
-from gcs.vehicles.ardupilot import FirmwareStrategy, MissionItemSpec
+from gcs.vehicles.ardupilot import FirmwareStrategy, MissionItemSpec, same_mission
 from gcs.vehicles.base import PositionVelocitySetpoint, Telemetry
 from gcs.vehicles.mavsdk_hub import MavsdkHub
 from gcs.vehicles.mavsdk_telemetry import TelemetryCache
@@ -216,8 +216,29 @@ class MavsdkLink:
     async def upload_mission_items(self, items: Sequence[MissionItemSpec]) -> None:
         raw_items = [MissionItem(i.seq, i.frame, i.command, i.current, i.autocontinue, i.param1,
                                  i.param2, i.param3, i.param4, i.x, i.y, i.z, 0) for i in items]
-        await self.call(f"uploading a mission of {len(items)} items",
-                         self.mission.upload_mission, raw_items)
+        try:
+            await self.call(f"uploading a mission of {len(items)} items",
+                             self.mission.upload_mission, raw_items)
+        except VehicleTimeout:
+            # ArduPilot sends the upload's final MISSION_ACK once and ignores items that arrive
+            # after the upload is over: when that ACK is lost, MAVSDK resends the last item
+            # until it gives up, although the vehicle has the new mission.  Read it back: if it
+            # is the mission sent, the upload worked (else the timeout stands).
+            if not await self._vehicle_has_mission(items):
+                raise
+            logger.info("%s: the mission upload's final answer was lost; read back, the "
+                        "vehicle has the new mission (%d items)", self.vehicle_id, len(items))
+
+    async def _vehicle_has_mission(self, items: Sequence[MissionItemSpec]) -> bool:
+        try:
+            got = await self.call("reading the mission back", self.mission.download_mission)
+        except VehicleError as exc:
+            logger.debug("%s: reading the mission back failed: %s", self.vehicle_id, exc)
+            return False
+        return same_mission(items, [MissionItemSpec(
+            int(i.seq), int(i.frame), int(i.command), float(i.param1), float(i.param2),
+            float(i.param3), float(i.param4), int(i.x), int(i.y), float(i.z), int(i.current),
+            int(i.autocontinue)) for i in got])
 
     async def set_current_mission_item(self, seq: int) -> None:
         await self.call(f"setting the current mission item to {seq}",

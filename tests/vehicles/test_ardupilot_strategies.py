@@ -354,3 +354,24 @@ async def test_an_armed_vehicle_is_not_armed_again() -> None:
     link = RecordingLink(snapshot(VehicleKind.ROVER, "HOLD", armed=True))
     await ArduRover().arm(link)
     assert link.calls == []
+
+
+def test_same_mission_compares_what_the_route_is_made_of() -> None:
+    from dataclasses import replace
+
+    from gcs.vehicles.ardupilot import mission_items, same_mission
+
+    home = GeoPoint(47.0, 8.0, 400.0)
+    points = [GeoPoint(47.001, 8.0, 410.0), GeoPoint(47.002, 8.001, 410.0)]
+    sent = mission_items(home, points, 400.0, 4.0, 1.0)
+    # what a vehicle reads back: its own home in item 0, INT frames, NAV params rounded
+    back = [replace(sent[0], x=sent[0].x + 1234, z=380.0),
+            replace(sent[1], param3=0.0),
+            *(replace(it, frame=6, param2=2.0) for it in sent[2:])]
+    assert same_mission(sent, back)
+    assert not same_mission(sent, back[:-1])  # an item short
+    assert not same_mission(sent, [*back[:2], replace(back[2], x=back[2].x + 1), *back[3:]])
+    assert not same_mission(sent, [*back[:2], replace(back[2], z=back[2].z + 0.5), *back[3:]])
+    assert not same_mission(sent, [back[0], replace(back[1], param2=5.0), *back[2:]])
+    assert not same_mission(sent, [*back[:3], replace(back[3], command=21)])  # LAND
+    assert not same_mission(sent, [*back[:2], replace(back[2], frame=0), *back[3:]])  # AMSL

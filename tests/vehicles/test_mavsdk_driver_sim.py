@@ -314,3 +314,59 @@ async def test_a_re_upload_whose_caller_is_cancelled_still_re_points_the_rover(
             with contextlib.suppress(asyncio.CancelledError):
                 await caller
             await _goes_to_first_of(rover, new_route, here)
+
+
+def _lose_the_final_mission_ack(monkeypatch: pytest.MonkeyPatch, *, store: bool) -> list[int]:
+    """The simulated vehicle completes the next mission upload (``store``: keeps the mission;
+    else drops it) but its one final MISSION_ACK is lost on the way.  Returns a list that gets
+    the number of items of every upload the vehicle completed."""
+    from sitl.mission import MissionStore
+
+    completed: list[int] = []
+    inner = MissionStore._replace
+
+    def replace_then_lose_ack(self, v, mtype, items):  # type: ignore[no-untyped-def]
+        if mtype == 0:
+            completed.append(len(items))
+        if store or mtype != 0:
+            inner(self, v, mtype, items)
+        if mtype == 0 and len(completed) == 1:
+            def lost(*args: object, **kw: object) -> None:
+                del v.mav.mission_ack_send  # only this one
+            v.mav.mission_ack_send = lost
+
+    monkeypatch.setattr(MissionStore, "_replace", replace_then_lose_ack)
+    return completed
+
+
+async def test_an_upload_whose_final_ack_is_lost_is_confirmed_by_reading_the_mission_back(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """ArduPilot sends the upload's final MISSION_ACK once; when it is lost MAVSDK times out
+    although the vehicle has the mission.  The driver reads the mission back and, as it is the
+    one sent, the upload counts as done (no error, no second upload)."""
+    completed = _lose_the_final_mission_ack(monkeypatch, store=True)
+    async with sim_fleet("rover:1", speedup=5.0) as (world, fleet):
+        rover = fleet.vehicles[0]
+        route = [EnuPoint(20.0, 30.0), EnuPoint(-10.0, 60.0), EnuPoint(0.0, 90.0)]
+        await rover.upload_mission(route, speed_m_s=3.0)
+        assert completed == [2 + len(route)]  # home, speed, waypoints; uploaded once
+        stored = world.vehicles[0].mission.items
+        assert len(stored) == 2 + len(route)
+        got = [FRAME.to_enu(GeoPoint(it.lat_deg, it.lon_deg, HOME.alt_m)) for it in stored[2:]]
+        for want, have in zip(route, got, strict=True):
+            assert want.distance_xy_m(have) < 0.05
+
+
+async def test_an_upload_whose_final_ack_is_lost_and_that_did_not_take_still_times_out(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The same lost ACK, but the vehicle did not keep the mission: reading it back shows the
+    old one, so the driver reports the timeout (the station retries)."""
+    completed = _lose_the_final_mission_ack(monkeypatch, store=False)
+    async with sim_fleet("rover:1", speedup=5.0) as (world, fleet):
+        rover = fleet.vehicles[0]
+        with pytest.raises(VehicleTimeout):
+            await rover.upload_mission([EnuPoint(20.0, 30.0)], speed_m_s=3.0)
+        assert completed == [3]
+        assert len(world.vehicles[0].mission.items) <= 1
