@@ -137,6 +137,7 @@ class Mission:
             original_route=[[p.x_m, p.y_m] for p in self.convoy.original_route],
             convoy_started=self.convoy.started,
             holding=self.convoy.holding,
+            route_hold=self.uploads.holding,  # the station's own hold (F8), not the operator's
             fuel_used_kg={u.uav_id: u.fuel_used_kg for u in self.uavs.values()},
             threat_counter=self._threat_counter,
             start_time_s=self.start_time_s,
@@ -231,6 +232,11 @@ class Mission:
                 self.command(Launch(uav.uav_id, uav.layer_alt_m))
         if self.convoy.started and not self.convoy.holding and not self.convoy.arrived:
             self._upload_route()
+        elif self.convoy.started and self.uploads.resume_hold and not self.convoy.arrived:
+            # stopped while it held the convoy for a re-route: whether the rovers got the route
+            # is not known, so hold them again and put the route on them from where they stand
+            self.uploads.hold(self, resumed=True)
+        self.uploads.resume_hold = False
 
     def _launch_progress(self) -> None:
         for uav in self.uavs.values():

@@ -13,7 +13,10 @@ which may lead into the keep-out circle the new route avoids.  The rule:
   (the driver points it at the first waypoint ahead of it); one that does not gets the route
   uploaded from where it stands, with a start; only after its hold was confirmed, so that no hold
   still under way can stop a rover that was started;
-* the convoy goes on once every rover drives the new route.
+* the convoy goes on once every rover drives the new route;
+* a station stopped (or killed) while it holds resumes the hold from its database: it does not
+  know whether a route upload under way got through, so it holds the rovers again and puts the
+  route on them from where they stand (an operator's hold stays for the operator to resume).
 
 The first route goes up while the UAVs launch (a parked rover, no start): when the team has formed
 the convoy is started without an upload on the critical path (a lost final MISSION_ACK alone
@@ -58,6 +61,7 @@ class RouteUploads:
         self.started: set[str] = set()  # rovers started on the new route again
         self.hold_failures = 0
         self.preloaded: dict[str, tuple[EnuPoint, ...]] = {}  # parked rovers with the route on
+        self.resume_hold = False  # restored: the station was stopped while it held (see hold)
 
     # ---- uploads ---------------------------------------------------------------------------
 
@@ -120,7 +124,9 @@ class RouteUploads:
 
     # ---- the safety hold -------------------------------------------------------------------
 
-    def hold(self, m: Mission) -> None:
+    def hold(self, m: Mission, *, resumed: bool = False) -> None:
+        """Hold every rover until it drives the new route (``resumed``: again, by a station
+        restarted while it held the convoy: it cannot know whether the route got there)."""
         c = m.convoy
         safe_m = c.safe_arc_m(avoided_circles(m))
         self.holding = True
@@ -131,10 +137,13 @@ class RouteUploads:
         self.hold_failures = 0
         self.failures = 0  # from a standstill the uploads get a fresh budget of retries
         ahead_m = 0.0 if safe_m is None else max(0.0, safe_m - c.driven_progress_m())
+        rovers = ", ".join(m.config.rover_ids)
         m.emit(EventKind.REPLAN,
-               f"the new route is not yet on {', '.join(m.config.rover_ids)}: the convoy holds "
+               f"the station restarted while the convoy held for its new route: it holds until "
+               f"the route is on {rovers} again" if resumed else
+               f"the new route is not yet on {rovers}: the convoy holds "
                f"({ahead_m:.0f} m short of where it could no longer join it safely) until it is",
-               ok=True, stage="holding", safe_ahead_m=ahead_m)
+               ok=True, stage="holding", safe_ahead_m=ahead_m, resumed=resumed)
         for rid in m.config.rover_ids:
             m.command(Hold(rid))
         m._save_meta()

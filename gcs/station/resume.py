@@ -37,6 +37,7 @@ def restore_mission(m: Mission, stored: StoredMission) -> None:
     m.start_time_s = None if start is None else float(start)
     m.convoy.started = bool(meta.get("convoy_started", False))
     m.convoy.holding = bool(meta.get("holding", False))
+    m.uploads.resume_hold = m.convoy.holding and bool(meta.get("route_hold", False))
     for uid, fuel in dict(meta.get("fuel_used_kg", {})).items():
         if uid in m.uavs:
             m.uavs[uid].fuel_used_kg = float(fuel)

@@ -160,3 +160,45 @@ async def test_a_held_convoy_keeps_retrying_its_route_past_the_driving_budget(
     assert max(gaps) <= UPLOAD_BACKOFF_S[-1] + 0.25
     assert confirmed_s >= fault.since_s + fault.refuse_s
     _kept_out_stood_still_never_backed_up(run, held_s, confirmed_s)
+
+
+async def test_a_station_restarted_while_it_holds_for_the_route_resumes_the_hold_and_goes_on(
+    tmp_path: Path,
+) -> None:
+    """Stopped ("killed") while the convoy holds for a refused re-route, and restarted on its
+    database while the rover still refuses for a while: the new station holds the convoy (it
+    cannot know what the rover has), keeps putting the route on it, and the convoy goes on once
+    the rover takes it, out of the keep-out circle (before: it stayed held for good)."""
+    s = shipped("figure12")
+    db = tmp_path / "m.sqlite"
+    first = build_fast_station(s, db)
+    fault = RefuseUploadsAfterReplan(first, refuse_s=60.0)
+    first.station.hooks.insert(0, fault)
+    held_at: list[float] = []
+
+    def killed_while_held(m: Mission) -> bool:
+        if m.uploads.holding and not held_at:
+            held_at.append(m.time_s)
+        return bool(held_at) and m.time_s >= held_at[0] + 8.0
+
+    first.station.stop_when = killed_while_held
+    await start_escort(first.station)
+    await first.station.run()
+    assert held_at and first.station.mission.convoy.holding
+    first.world.step(2.0)  # no station for a while
+    second = build_fast_station(s, db, world=first.world, vehicles=first.vehicles)
+    second.station.hooks.insert(0, fault)
+    await start_escort(second.station)  # a no-op: the mission already started
+    await second.station.run()
+    stages = [(e.time_s, e.data["stage"], e.data.get("resumed"))
+              for e in second.station.events(EventKind.REPLAN, limit=1000)
+              if e.data.get("stage")]
+    resumed = [st for st in stages if st[2]]
+    assert resumed and resumed[0][1] == "holding"
+    assert stages[-1][1] == "confirmed"
+    assert fault.since_s is not None and stages[-1][0] >= fault.since_s + fault.refuse_s
+    track = [*first.recorder.convoy, *second.recorder.convoy]
+    assert min(_clearance_m(c[1], c[2]) for c in track) >= 0.0
+    snap = second.station.snapshot()
+    assert snap.phase.value == "complete" and not snap.convoy.holding
+    assert sorted(t.state.value for t in snap.threats) == ["avoided-by-replan", "cleared"]
