@@ -96,7 +96,14 @@ class Station:
     # ---- the loops -------------------------------------------------------------------------
 
     async def run(self) -> None:
-        """Run until ``stop_when`` says so (or forever); cancel to stop."""
+        """Run until ``stop_when`` says so (or forever); cancel to stop.
+
+        A command still queued, or under way and cut off, when a run ends is sent (again) by
+        the next run: the run that waits for the fleet ends in the tick where a resumed mission
+        gives its first commands (a hold, a launch, a route upload)."""
+        for vid, queue in self._queues.items():
+            if queue:
+                self._wake[vid].set()
         try:
             async with asyncio.TaskGroup() as tg:
                 for vid, vehicle in self.vehicles.items():
@@ -161,8 +168,23 @@ class Station:
                 self._running[vid] = cmd
                 try:
                     await self._execute(vehicle, cmd)
+                except asyncio.CancelledError:
+                    self._requeue(cmd)
+                    raise
                 finally:
                     del self._running[vid]
+
+    def _requeue(self, cmd: VehicleCommand) -> None:
+        """A command cut off by the end of a run goes first in line for the next one."""
+        if not isinstance(cmd, Follow):  # (a setpoint is superseded by the next tick's)
+            self._queues[cmd.vehicle_id].insert(0, cmd)
+
+    async def _execute_beside(self, vehicle: Vehicle, cmd: VehicleCommand) -> None:
+        try:
+            await self._execute(vehicle, cmd)
+        except asyncio.CancelledError:
+            self._requeue(cmd)
+            raise
 
     async def _execute(self, vehicle: Vehicle, cmd: VehicleCommand) -> None:
         timeout = SETPOINT_TIMEOUT_S if isinstance(cmd, Follow) else COMMAND_TIMEOUT_S
@@ -236,7 +258,7 @@ class Station:
             elif isinstance(cmd, Hold) and vid in self._running:
                 # a safety stop does not wait behind a mission upload over a slow link
                 task = asyncio.get_running_loop().create_task(
-                    self._execute(self.vehicles[vid], cmd), name=f"hold-{vid}")
+                    self._execute_beside(self.vehicles[vid], cmd), name=f"hold-{vid}")
                 self._side_tasks.add(task)
                 task.add_done_callback(self._side_tasks.discard)
             else:

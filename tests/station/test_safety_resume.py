@@ -62,3 +62,47 @@ async def test_killed_station_resumes_from_its_database(tmp_path: Path) -> None:
     kinds = [e.kind for e in second.station.events(limit=1000, offset=0)]
     assert kinds.count(EventKind.STATION_RESUMED) == 1
     assert after.phase.value == "complete"
+
+
+async def test_a_command_cut_off_by_the_end_of_a_run_is_sent_by_the_next_run(
+    tmp_path: Path,
+) -> None:
+    """The run that waits for the fleet ends in the tick where a resumed mission gives its
+    first commands; a command under way then was cancelled and lost (a resumed safety hold was
+    never sent, the convoy stayed held).  Now the next run sends it, and the mission hears how
+    it went."""
+    import asyncio
+
+    from gcs.station.actions import Hold
+
+    run = build_fast_station(shipped("figure12"), tmp_path / "m.sqlite")
+    rover = run.vehicles["rover-1"]
+    inner_hold = rover.hold
+    release = asyncio.Event()
+    calls: list[str] = []
+
+    async def hold() -> None:
+        calls.append("hold")
+        await release.wait()  # the first run ends while this waits
+        await inner_hold()
+
+    rover.hold = hold  # type: ignore[method-assign]
+    done: list[object] = []
+    on_done = run.station.mission.on_command_done
+    run.station.mission.on_command_done = lambda cmd: (done.append(cmd), on_done(cmd))[1]  # type: ignore[method-assign]
+    ticks = [0]
+
+    def give_hold(m: Mission, now: float) -> None:
+        ticks[0] += 1
+        if ticks[0] == 5:
+            m.command(Hold("rover-1"))
+
+    run.station.hooks.append(give_hold)
+    run.station.stop_when = lambda m: ticks[0] >= 8
+    await run.station.run()
+    assert calls == ["hold"] and done == []  # under way when the run ended
+    release.set()
+    run.station.stop_when = lambda m: ticks[0] >= 20
+    await run.station.run()
+    assert calls == ["hold", "hold"]  # sent again by the next run
+    assert done == [Hold("rover-1")]
