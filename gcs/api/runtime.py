@@ -238,7 +238,7 @@ async def open_station(settings: Settings, scenario: Scenario) -> AsyncIterator[
     from gcs.station.flown import wait_for_fleet
     from gcs.vehicles.fleet import open_fleet  # MAVSDK only when attaching
 
-    async with open_fleet(settings.connect, scenario.frame()) as fleet:
+    async with open_fleet(settings.connect, scenario.frame(), speedup=settings.speedup) as fleet:
         named = _name_attached(list(fleet.vehicles), scenario)
         # The vehicles' clock runs at the attached simulator's speed-up (1 for real vehicles):
         # the control loop ticks at 10 Hz of vehicle time and a vehicle clock that runs ahead

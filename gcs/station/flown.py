@@ -181,10 +181,11 @@ async def flown_station(
     Leaving the block closes the vehicles and MAVSDK but leaves the simulator running (a
     station can be stopped and a new one started on the same database).
     """
-    from gcs.vehicles.mavsdk_hub import MavsdkHub
+    from gcs.vehicles.mavsdk_hub import MavsdkHub, transfer_timeout_s
 
     n = scenario.fleet.uav_count + scenario.convoy.rover_count
-    async with MavsdkHub(max_workers=max(16, 8 + 4 * n)) as hub:
+    async with MavsdkHub(max_workers=max(16, 8 + 4 * n),
+                         timeout_s=transfer_timeout_s(speedup)) as hub:
         vehicles = await connect_vehicles(hub, scenario, sim.tcp_ports)
         try:
             station, recorder, clock, console = _flown_station(scenario, vehicles, db, sim,

@@ -29,7 +29,7 @@ from gcs.errors import ConnectionFailed, GcsError, InputError
 from gcs.geo import LocalFrame
 from gcs.vehicles.base import VehicleKind
 from gcs.vehicles.mavsdk_driver import MavsdkVehicle
-from gcs.vehicles.mavsdk_hub import DEFAULT_WORKERS, MavsdkHub, normalize_url
+from gcs.vehicles.mavsdk_hub import DEFAULT_WORKERS, MavsdkHub, normalize_url, transfer_timeout_s
 
 _ADDRESS_LINE = re.compile(
     r"^\s*(?P<kind>[a-z]+)\s+sysid\s+(?P<sysid>\d+):\s+(?P<tcp>tcp://\S+)"
@@ -139,11 +139,14 @@ async def open_fleet(
     system_ids: Sequence[int] | None = None,
     timeout_s: float = 60.0,
     max_workers: int | None = None,
+    speedup: float = 1.0,
     **vehicle_options: Any,
 ) -> AsyncIterator[Fleet]:
-    """A hub and its connected fleet, closed (vehicles, then MAVSDK) on exit."""
+    """A hub and its connected fleet, closed (vehicles, then MAVSDK) on exit; ``speedup``: how
+    much faster than real time the vehicles' clock runs (a simulator's; scales MAVSDK's
+    timeouts, see :data:`gcs.vehicles.mavsdk_hub.MAVSDK_TIMEOUT_S`)."""
     workers = max_workers or max(DEFAULT_WORKERS, 8 + 4 * len(addresses))
-    async with MavsdkHub(max_workers=workers) as hub:
+    async with MavsdkHub(max_workers=workers, timeout_s=transfer_timeout_s(speedup)) as hub:
         vehicles = await connect_fleet(hub, addresses, frame, system_ids=system_ids,
                                        timeout_s=timeout_s, **vehicle_options)
         try:

@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import ctypes
 import functools
 import logging
+import math
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, TypeVar
@@ -27,6 +29,20 @@ T = TypeVar("T")
 
 DEFAULT_WORKERS = 64
 DISCOVERY_POLL_S = 0.1
+# MAVSDK's timeout for one MAVLink exchange (a command's ACK, a mission item, a parameter),
+# resent a few times before it gives up.  Its clock is the wall clock; a simulator run faster
+# than real time runs the vehicle's own protocol timers faster (ArduPilot's re-request of a
+# missing mission item after 1 s of vehicle time), so the hub scales it by the speed-up, with a
+# floor that leaves room for a loaded machine's scheduling.
+MAVSDK_TIMEOUT_S = 0.5
+MIN_SCALED_TIMEOUT_S = 0.1
+
+
+def transfer_timeout_s(speedup: float) -> float:
+    """MAVSDK's exchange timeout for vehicles whose clock runs ``speedup`` x real time."""
+    if not (math.isfinite(speedup) and speedup > 0):
+        raise ValueError(f"speed-up {speedup} must be a positive number")
+    return max(MAVSDK_TIMEOUT_S / speedup, MIN_SCALED_TIMEOUT_S)
 _LOG_LEVELS = {
     mavsdk_logging.LogLevel.DEBUG: logging.DEBUG,
     mavsdk_logging.LogLevel.INFO: logging.DEBUG,  # MAVSDK's INFO is chatty; keep it at DEBUG
@@ -48,7 +64,9 @@ def normalize_url(url: str) -> str:
 class MavsdkHub:
     """Owns the Mavsdk instance; use ``async with MavsdkHub() as hub``."""
 
-    def __init__(self, *, max_workers: int = DEFAULT_WORKERS) -> None:
+    def __init__(self, *, max_workers: int = DEFAULT_WORKERS,
+                 timeout_s: float = MAVSDK_TIMEOUT_S) -> None:
+        self.timeout_s = timeout_s  # see MAVSDK_TIMEOUT_S
         self._executor = ThreadPoolExecutor(max_workers, thread_name_prefix="mavsdk")
         self._sdk: mavsdk_aio.Mavsdk | None = None
         self._systems: dict[int, mavsdk_aio.System] = {}
@@ -70,6 +88,24 @@ class MavsdkHub:
             mavsdk_aio.ComponentType.GROUND_STATION)
         self._sdk = mavsdk_aio.Mavsdk(config)
         self._discovery_lock = asyncio.Lock()
+        if self.timeout_s != MAVSDK_TIMEOUT_S:
+            self._set_timeout(self._sdk, self.timeout_s)
+
+    @staticmethod
+    def _set_timeout(sdk: mavsdk_aio.Mavsdk, timeout_s: float) -> None:
+        """MAVSDK's ``set_timeout_s`` (the C API has it; the Python wrapper does not expose
+        it): called on the C library directly; if this MAVSDK lacks it, the default stays."""
+        try:
+            inner = sdk._mavsdk
+            fn = inner._lib.mavsdk_set_timeout_s
+            fn.argtypes = [ctypes.c_void_p, ctypes.c_double]
+            fn.restype = None
+            fn(inner._handle, float(timeout_s))
+        except (AttributeError, TypeError, ctypes.ArgumentError) as exc:
+            logger.warning("could not set MAVSDK's timeout to %g s (%s): it stays %g s",
+                           timeout_s, exc, MAVSDK_TIMEOUT_S)
+            return
+        logger.info("MAVSDK's exchange timeout is %g s (wall clock)", timeout_s)
 
     @property
     def sdk(self) -> mavsdk_aio.Mavsdk:

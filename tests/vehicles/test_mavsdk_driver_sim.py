@@ -370,3 +370,35 @@ async def test_an_upload_whose_final_ack_is_lost_and_that_did_not_take_still_tim
             await rover.upload_mission([EnuPoint(20.0, 30.0)], speed_m_s=3.0)
         assert completed == [3]
         assert len(world.vehicles[0].mission.items) <= 1
+
+
+def test_mavsdk_timeout_follows_the_vehicles_clock() -> None:
+    from gcs.vehicles.mavsdk_hub import MAVSDK_TIMEOUT_S, MIN_SCALED_TIMEOUT_S, transfer_timeout_s
+
+    assert transfer_timeout_s(1.0) == MAVSDK_TIMEOUT_S
+    assert transfer_timeout_s(2.0) == pytest.approx(MAVSDK_TIMEOUT_S / 2)
+    assert transfer_timeout_s(0.5) == pytest.approx(2 * MAVSDK_TIMEOUT_S)  # slow motion
+    assert transfer_timeout_s(100.0) == MIN_SCALED_TIMEOUT_S  # floored
+    for bad in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(ValueError):
+            transfer_timeout_s(bad)
+
+
+async def test_a_sped_up_fleet_gives_up_on_a_deaf_vehicle_sooner() -> None:
+    """MAVSDK's exchange timeout is set on the C library (the Python wrapper lacks the call):
+    an upload to a vehicle that hears nothing (every packet to it lost; it still streams) gives
+    up in well under half the time at a speed-up of 5 (0.1 s per try) than at 1 (0.5 s)."""
+    async with sim_world("rover:1", speedup=1.0) as world:
+        url = parse_address_line(world.address_lines()[0]).url
+        took = {}
+        for speedup in (1.0, 5.0):
+            async with open_fleet([url], FRAME, timeout_s=20, speedup=speedup) as fleet:
+                rover = fleet.vehicles[0]
+                await until(rover, lambda s: True, 5.0)
+                world.set_packet_loss(1, 100.0, 0.0)
+                started = time.monotonic()
+                with pytest.raises(VehicleTimeout):
+                    await rover.upload_mission([EnuPoint(20.0, 30.0)], speed_m_s=3.0)
+                took[speedup] = time.monotonic() - started
+                world.set_packet_loss(1, 0.0, 0.0)
+        assert took[5.0] < 0.5 * took[1.0], took
