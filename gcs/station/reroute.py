@@ -20,7 +20,8 @@ which may lead into the keep-out circle the new route avoids.  The rule:
 
 The first route goes up while the UAVs launch (a parked rover, no start): when the team has formed
 the convoy is started without an upload on the critical path (a lost final MISSION_ACK alone
-costs MAVSDK's whole retry budget, seconds of wall time, before it reports the upload failed).
+costs MAVSDK's whole retry budget and a read-back of the mission before the upload is known to
+have worked).
 
 :class:`RouteUploads` is the state; :class:`gcs.station.mission.Mission` owns one and calls it.
 """

@@ -178,12 +178,11 @@ async def test_twenty_percent_packet_loss_with_a_spare_uav_keeps_coverage_above_
 
 @pytest.mark.xfail(strict=False, reason="F8's safety part is fixed (kept out of the keep-out "
                    "circle in every run; tests/reliability/test_reroute_under_loss_flown.py "
-                   "asserts it strictly), but coverage within 0.03 of the loss-free run still "
-                   "fails in about 1 run in 5 at load 3.5-6: with lossy UAV links the dispatch "
-                   "trips and the re-phasing after them take longer than on the fast path "
-                   "(0.871 with no hold at all), and a lost final MISSION_ACK of the re-route "
-                   "(MAVSDK's whole retry budget, ~2.5 s wall = 25 s of mission at 10x) makes "
-                   "the convoy hold for it (0.836 after a 38 s hold)")
+                   "asserts it strictly), and the long safety holds are gone since MAVSDK's "
+                   "timeout follows the speed-up (F11), but coverage within 0.03 of the loss-free "
+                   "run has a margin of only ~0.01 in some runs: with lossy UAV links the "
+                   "dispatch trips and the re-phasing after them take longer than on the fast "
+                   "path (0.871 once with no hold at all)")
 async def test_twenty_percent_packet_loss_on_the_shipped_figure12_costs_no_coverage(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
 ) -> None:
