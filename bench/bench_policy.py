@@ -4,6 +4,7 @@
     python3 -m bench.bench_policy --exact [--exact-scenarios N]   # 6 threats, exact optimum
     python3 -m bench.bench_policy --validate                      # B&B == plain exhaustive
     python3 -m bench.bench_policy --agreement [--agreement-seeds K]  # fast vs MAVSDK + builtin
+    python3 -m bench.bench_policy --tree-size [--seeds N] [--budget-s B]  # how large 16 threats is
 
 The default run: seeds ``S .. S+N-1``, each with 2 and with 3 UAVs
 (``random_scenario(seed, uavs)``: figure-14 kind, 16 threats, random route bends, positions and
@@ -268,6 +269,48 @@ def _agreement(seeds: list[tuple[int, int]], speedup: float, repeats: int) -> No
     print(f"{_load()} at the end (reports under {root})")
 
 
+def _tree_size(seeds: int, probe_s: float) -> None:
+    """How large the 16-threat hindsight search is: along the chapter's own run of each
+    scenario, the decisions with two or more candidates and the product of the candidate counts
+    (the sequences that differ only in those choices), and the search's measured rate (tree
+    nodes flown per second, one core) in a ``probe_s`` search of the first scenario of each
+    team size."""
+    import numpy as np
+
+    from gcs.evaluation.fastrun import run_fast
+    from gcs.planner.dispatch import DispatchDecision
+
+    logging.disable(logging.INFO)
+    print(f"{_uptime()} at the start; seeds 0..{seeds - 1} x 2 and 3 UAVs, 16 threats")
+    print("| UAVs | decisions (median) | with 2+ candidates (median) | sequences along the "
+          "chapter's run: median | max | probe: nodes / s | leaves in the probe | "
+          "estimated exhaustive search, one core |")
+    print("|---|---|---|---|---|---|---|---|")
+    for uavs in (2, 3):
+        rows = []
+        for seed in range(seeds):
+            counts: list[int] = []
+
+            def chooser(ids: Any, dec: DispatchDecision, counts: list[int] = counts) -> int:
+                cands = np.isfinite(dec.p_costs_kg)
+                counts.append(int(cands.sum()))
+                return (int(dec.chosen_uav) if dec.chosen_uav is not None
+                        else int(np.argmax(cands)))
+
+            run_fast(random_scenario(seed, uavs), chooser)
+            rows.append((len(counts), sum(c >= 2 for c in counts),
+                         math.prod(max(c, 1) for c in counts)))
+        res = branch_and_bound(random_scenario(0, uavs), budget_s=probe_s)
+        rate = res.nodes / res.wall_s
+        seq = statistics.median(r[2] for r in rows)
+        hours = 2 * seq / rate / 3600  # a binary-ish tree has about 2 nodes per leaf
+        print(f"| {uavs} | {statistics.median(r[0] for r in rows):g} | "
+              f"{statistics.median(r[1] for r in rows):g} | {seq:,.0f} | "
+              f"{max(r[2] for r in rows):,} | {rate:.1f} | {res.leaves} | "
+              f"~{hours:,.1f} h per scenario (pruning aside) |", flush=True)
+    print(f"{_uptime()} at the end")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=100, help="seeds, each with 2 and 3 UAVs")
@@ -285,6 +328,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="flown runs per seed (2+: also flown against flown)")
     ap.add_argument("--speedup", type=float, default=10.0)
     ap.add_argument("--gaps", action="store_true", help="print every scenario's certified gap")
+    ap.add_argument("--tree-size", action="store_true",
+                    help="how large the 16-threat search is (--seeds scenarios per team size, "
+                         "a --budget-s probe search for the rate)")
     ap.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     ap.add_argument("--json", type=Path, default=None, help="write every row here")
     ap.add_argument("--table-from", type=Path, nargs="+", default=None,
@@ -305,6 +351,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.validate:
         _validate()
+        return 0
+    if args.tree_size:
+        _tree_size(args.seeds, args.budget_s)
         return 0
     if args.agreement:
         seeds = [(args.seed + i, 2 if i % 2 == 0 else 3) for i in range(args.agreement_seeds)]
