@@ -36,7 +36,8 @@ def register(subparsers: Any) -> None:
                         help="builtin simulator via MAVSDK (default), ArduPilot SITL, or fast "
                              "in-process vehicles")
     parser.add_argument("--speedup", type=float, default=10.0,
-                        help="simulation speed-up for builtin/ardupilot (default 10)")
+                        help="simulation speed-up for builtin/ardupilot (default 10); "
+                             "MAVSDK's timeouts are scaled by it")
     parser.add_argument("--db", type=Path, default=None,
                         help="mission database (default: DIR/mission.sqlite, started fresh)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -42,8 +42,8 @@ def register(subparsers: Any) -> None:
                         "MAVSDK (default); fast = in-process vehicles (GCS_BACKEND)")
     p.add_argument("--speedup", type=float,
                    help="the simulator's speed-up (builtin or fast backend); with --connect, "
-                        "the speed-up the attached simulator runs at (1 for real vehicles) "
-                        "(GCS_SPEEDUP)")
+                        "the speed-up the attached simulator runs at (1 for real vehicles); "
+                        "MAVSDK's timeouts are scaled by it (GCS_SPEEDUP)")
     p.add_argument("--no-autostart", action="store_true",
                    help="wait for the start-escort command instead of starting at once")
     p.add_argument("--access-log", action="store_true", help="log every HTTP request")
