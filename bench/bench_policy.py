@@ -5,6 +5,7 @@
     python3 -m bench.bench_policy --validate                      # B&B == plain exhaustive
     python3 -m bench.bench_policy --agreement [--agreement-seeds K]  # fast vs MAVSDK + builtin
     python3 -m bench.bench_policy --tree-size [--seeds N] [--budget-s B]  # how large 16 threats is
+    python3 -m bench.bench_policy --search SEED UAVS --budget-s 3600  # one 16-threat optimum
 
 The default run: seeds ``S .. S+N-1``, each with 2 and with 3 UAVs
 (``random_scenario(seed, uavs)``: figure-14 kind, 16 threats, random route bends, positions and
@@ -311,6 +312,26 @@ def _tree_size(seeds: int, probe_s: float) -> None:
     print(f"{_uptime()} at the end")
 
 
+def _search_one(seed: int, uavs: int, budget_s: float) -> None:
+    """One 16-threat scenario: the chapter's run, then the hindsight search seeded with it
+    until exhausted (exact) or ``budget_s`` (a bracket); one JSON line."""
+    from gcs.evaluation.fastrun import run_fast
+
+    logging.disable(logging.INFO)
+    sc = random_scenario(seed, uavs)
+    chapter = run_fast(sc)
+    r = branch_and_bound(sc, budget_s=budget_s, seed=chapter, seed_sequence=chapter.assignments)
+    print(json.dumps({
+        "seed": seed, "uavs": uavs, "threats": len(sc.threats),
+        "chapter_uninspected": chapter.uninspected, "chapter_fuel_kg": chapter.max_fuel_kg,
+        "best_uninspected": r.best_key[0], "best_fuel_kg": r.best_fuel_kg,
+        "lower_bound_kg": r.lower_bound_kg, "exact": r.exact,
+        "chapter_over_best": chapter.max_fuel_kg / r.best_fuel_kg,
+        "leaves": r.leaves, "pruned": r.pruned, "frontier": r.frontier, "nodes": r.nodes,
+        "wall_s": round(r.wall_s, 1), "best_sequence": list(r.best_sequence),
+        "chapter_sequence": list(chapter.assignments)}))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=100, help="seeds, each with 2 and 3 UAVs")
@@ -328,6 +349,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="flown runs per seed (2+: also flown against flown)")
     ap.add_argument("--speedup", type=float, default=10.0)
     ap.add_argument("--gaps", action="store_true", help="print every scenario's certified gap")
+    ap.add_argument("--search", type=int, nargs=2, metavar=("SEED", "UAVS"), default=None,
+                    help="one 16-threat scenario: the chapter's run and the hindsight search "
+                         "until exhausted or --budget-s (set it large for the exact optimum)")
     ap.add_argument("--tree-size", action="store_true",
                     help="how large the 16-threat search is (--seeds scenarios per team size, "
                          "a --budget-s probe search for the rate)")
@@ -351,6 +375,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.validate:
         _validate()
+        return 0
+    if args.search is not None:
+        _search_one(args.search[0], args.search[1], args.budget_s)
         return 0
     if args.tree_size:
         _tree_size(args.seeds, args.budget_s)
