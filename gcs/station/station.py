@@ -167,23 +167,18 @@ class Station:
                     cmd = self._setpoints.pop(vid)
                 self._running[vid] = cmd
                 try:
-                    await self._execute(vehicle, cmd)
-                except asyncio.CancelledError:
-                    self._requeue(cmd)
-                    raise
+                    await self._execute_or_requeue(vehicle, cmd)
                 finally:
                     del self._running[vid]
 
-    def _requeue(self, cmd: VehicleCommand) -> None:
-        """A command cut off by the end of a run goes first in line for the next one."""
-        if not isinstance(cmd, Follow):  # (a setpoint is superseded by the next tick's)
-            self._queues[cmd.vehicle_id].insert(0, cmd)
-
-    async def _execute_beside(self, vehicle: Vehicle, cmd: VehicleCommand) -> None:
+    async def _execute_or_requeue(self, vehicle: Vehicle, cmd: VehicleCommand) -> None:
+        """A command cut off by the end of a run goes first in line for the next one (not a
+        setpoint: the next tick's supersedes it)."""
         try:
             await self._execute(vehicle, cmd)
         except asyncio.CancelledError:
-            self._requeue(cmd)
+            if not isinstance(cmd, Follow):
+                self._queues[cmd.vehicle_id].insert(0, cmd)
             raise
 
     async def _execute(self, vehicle: Vehicle, cmd: VehicleCommand) -> None:
@@ -258,7 +253,7 @@ class Station:
             elif isinstance(cmd, Hold) and vid in self._running:
                 # a safety stop does not wait behind a mission upload over a slow link
                 task = asyncio.get_running_loop().create_task(
-                    self._execute_beside(self.vehicles[vid], cmd), name=f"hold-{vid}")
+                    self._execute_or_requeue(self.vehicles[vid], cmd), name=f"hold-{vid}")
                 self._side_tasks.add(task)
                 task.add_done_callback(self._side_tasks.discard)
             else:

@@ -43,6 +43,8 @@ def transfer_timeout_s(speedup: float) -> float:
     if not (math.isfinite(speedup) and speedup > 0):
         raise ValueError(f"speed-up {speedup} must be a positive number")
     return max(MAVSDK_TIMEOUT_S / speedup, MIN_SCALED_TIMEOUT_S)
+
+
 _LOG_LEVELS = {
     mavsdk_logging.LogLevel.DEBUG: logging.DEBUG,
     mavsdk_logging.LogLevel.INFO: logging.DEBUG,  # MAVSDK's INFO is chatty; keep it at DEBUG
