@@ -76,7 +76,7 @@ class ParamTable:
             low, high = _INT_RANGES[ptype]
             if not low <= value <= high:
                 return False
-            value = float(round(value))
+            value = float(math.trunc(value))  # ArduPilot's float -> integer cast
         old, self._values[name] = self._values[name], value
         try:
             self._on_change(name, value)

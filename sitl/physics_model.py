@@ -79,17 +79,22 @@ class PlaneParams:
     bank_max_deg: float = 45.0  # ROLL_LIMIT_DEG
     climb_m_s: float = 5.0  # TECS_CLMB_MAX
     sink_m_s: float = 5.0  # TECS_SINK_MAX
-    accel_m_s2: float = 2.0  # airspeed change rate in the air
+    accel_m_s2: float = 0.7  # most airspeed change per second in the air (TECS, measured)
+    airspeed_tau_s: float = 3.0  # airspeed lag: closes 1/e of a small error in this time
     roll_rate_deg_s: float = 90.0
     loiter_radius_m: float = 60.0  # WP_LOITER_RAD (Hold loiters clockwise at this radius)
     vert_accel_m_s2: float = 2.0  # how fast the climb rate changes
     alt_gain_1_s: float = 0.5  # climb rate per metre of altitude error
     course_gain_1_s: float = 1.0  # turn rate per radian of course error
     loiter_field_gain: float = 2.0  # steepness of the loiter vector field (dimensionless)
-    takeoff_accel_m_s2: float = 3.0  # ground-roll acceleration (TAKEOFF mode)
-    rotate_speed_m_s: float = 11.5  # TKOFF_ROTATE_SPD: lift off at this ground speed
-    land_sink_m_s: float = 1.5  # LAND: straight-in descent rate
-    ground_brake_m_s2: float = 2.0  # deceleration on the ground
+    takeoff_accel_m_s2: float = 5.0  # ground-roll acceleration (TAKEOFF mode, full throttle)
+    # the full-throttle take-off climb (measured on ArduPlane SITL's default plane)
+    takeoff_climb_m_s: float = 9.5  # its climb rate
+    takeoff_speed_margin: float = 1.25  # its airspeed / cruise
+    takeoff_vert_accel_m_s2: float = 5.0  # how sharply it levels off at the take-off altitude
+    rotate_speed_m_s: float = 16.5  # lift off at this ground speed (measured)
+    land_sink_m_s: float = 1.0  # LAND: the flare's descent rate (measured)
+    ground_brake_m_s2: float = 2.5  # deceleration on the ground (measured roll-out)
     # energy (see the module docstring)
     mass_kg: float = 5.0
     wing_area_m2: float = 0.5
@@ -119,6 +124,11 @@ class PlaneParams:
         return airspeed_m_s * airspeed_m_s / (
             GRAVITY_M_S2 * math.tan(math.radians(self.bank_max_deg))
         )
+
+    def takeoff_airspeed_m_s(self, cruise_m_s: float) -> float:
+        """The airspeed of the full-throttle take-off climb (within the airspeed range)."""
+        return min(max(self.takeoff_speed_margin * cruise_m_s, self.airspeed_min_m_s),
+                   self.airspeed_max_m_s)
 
     def parasitic_coeff(self) -> float:
         """a in P_aero = a v^3 + b n^2 / v  (W s^3 / m^3)."""

@@ -3,9 +3,10 @@
 In the air the plane flies coordinated turns: its turn rate is ``g tan(roll) / v`` (clockwise
 for a positive roll, right wing down, as in ArduPilot's ATTITUDE); the roll
 follows the guidance's command at no more than ``roll_rate_deg_s`` and never beyond
-``bank_max_deg``, so every turn has a radius >= ``v^2 / (g tan(bank_max))``.  The airspeed moves
-toward its target at ``accel_m_s2`` and is clamped to ``[airspeed_min, airspeed_max]`` whenever
-the plane is airborne (it cannot hover).  The horizontal speed is the airspeed (no wind; the
+``bank_max_deg``, so every turn has a radius >= ``v^2 / (g tan(bank_max))``.  The airspeed
+follows its target as a first-order lag (``airspeed_tau_s``) changing by at most ``accel_m_s2``
+per second, and is clamped to ``[airspeed_min, airspeed_max]`` whenever the plane is airborne
+(it cannot hover).  The horizontal speed is the airspeed (no wind; the
 climb angle is small), so the radius bound holds exactly in the horizontal plane.
 
 Guidance: a course-rate command ``omega``, turned into the bank of a coordinated turn
@@ -39,6 +40,7 @@ from sitl.physics_model import (
 LOITER_RADIUS_MARGIN = 1.03  # fly at least this times the minimum turn radius (bank headroom)
 MIN_GUIDANCE_DIST_M = 1.0
 GOTO_TURN_MARGIN = 1.2  # GoTo treats a point inside this times its turn radius as unreachable
+AIRSPEED_SETTLED_M_S = 0.01
 LAND_AIRSPEED_FACTOR = 1.2  # approach at this times airspeed_min (clamped to the range)
 
 
@@ -121,11 +123,16 @@ def _ground(p: PlaneParams, s: State, t: Target, dt_s: float) -> State:
     mean_v = 0.5 * (s.airspeed_m_s + v)
     x, y = s.x_m + mean_v * ch * dt_s, s.y_m + mean_v * sh * dt_s
     if taking_off and v >= p.rotate_speed_m_s:
-        v = min(v, p.airspeed_max_m_s)
-        vz = min(p.vert_accel_m_s2 * dt_s, p.climb_m_s)
-        alt = 0.5 * vz * dt_s
-        return State(x, y, alt, v * ch, v * sh, vz, s.heading_rad, 0.0, math.atan2(vz, v), v,
-                     False, s.energy_used_j + plane_power_w(p, v, vz, 0.0, False) * dt_s)
+        # lift off at the rotate speed, part way through the step; fly the rest of it
+        f = (p.rotate_speed_m_s - s.airspeed_m_s) / max(v - s.airspeed_m_s, 1e-9)
+        t_roll = min(max(f, 0.0), 1.0) * dt_s
+        v = max(p.rotate_speed_m_s, s.airspeed_m_s)
+        mean_v = 0.5 * (s.airspeed_m_s + v)
+        x, y = s.x_m + mean_v * ch * t_roll, s.y_m + mean_v * sh * t_roll
+        power = p.base_power_w + p.mass_kg * p.takeoff_accel_m_s2 * v / p.propulsive_efficiency
+        lift = State(x, y, 0.0, v * ch, v * sh, 0.0, s.heading_rad, 0.0, 0.0, v, False,
+                     s.energy_used_j + power * t_roll)
+        return _air(p, lift, t, dt_s - t_roll) if dt_s - t_roll > 1e-9 else lift
     power = p.base_power_w + (p.mass_kg * p.takeoff_accel_m_s2 * v / p.propulsive_efficiency
                               if taking_off else 0.0)
     return State(x, y, 0.0, v * ch, v * sh, 0.0, s.heading_rad, 0.0, 0.0, v, True,
@@ -136,11 +143,16 @@ def step_plane(p: PlaneParams, s: State, t: Target, dt_s: float) -> State:
     """One step of length dt_s (the caller keeps dt_s <= 0.1 s)."""
     if s.on_ground:
         return _ground(p, s, t, dt_s)
+    return _air(p, s, t, dt_s)
+
+
+def _air(p: PlaneParams, s: State, t: Target, dt_s: float) -> State:
     omega_cmd = 0.0
     alt_goal: float | None = None
     vz_goal = 0.0
     vz_low, vz_high = -p.sink_m_s, p.climb_m_s
     speed_goal = p.airspeed_cruise_m_s
+    accel, vert_accel = p.accel_m_s2, p.vert_accel_m_s2
     if isinstance(t, Loiter):
         speed_goal = _clamp_speed(p, t.speed_m_s)
         omega_cmd = _course_loiter(p, s, t.cx_m, t.cy_m, t.radius_m, t.clockwise, speed_goal)
@@ -165,8 +177,12 @@ def step_plane(p: PlaneParams, s: State, t: Target, dt_s: float) -> State:
             course = math.atan2(t.vn_m_s, t.ve_m_s)
             omega_cmd = p.course_gain_1_s * wrap_pi(course - s.heading_rad)
         vz_goal = t.vu_m_s
-    elif isinstance(t, Takeoff):
-        alt_goal = t.alt_m
+    elif isinstance(t, Takeoff):  # full throttle: climb steeper and speed up faster
+        vz_goal = sqrt_controller(t.alt_m - s.alt_m, 1.0, p.takeoff_vert_accel_m_s2, dt_s)
+        vz_high = max(vz_high, p.takeoff_climb_m_s)
+        vert_accel = max(vert_accel, p.takeoff_vert_accel_m_s2)
+        speed_goal = p.takeoff_airspeed_m_s(p.airspeed_cruise_m_s)
+        accel = max(accel, p.takeoff_accel_m_s2)
     elif isinstance(t, Land):
         speed_goal = _clamp_speed(p, LAND_AIRSPEED_FACTOR * p.airspeed_min_m_s)
         vz_goal = -p.land_sink_m_s
@@ -179,7 +195,12 @@ def step_plane(p: PlaneParams, s: State, t: Target, dt_s: float) -> State:
         vz_low = min(vz_low, vz_goal)
 
     # airspeed: toward its goal, never outside [min, max] in the air
-    v = approach(s.airspeed_m_s, speed_goal, p.accel_m_s2 * dt_s)
+    # (a first-order lag, rate limited: ArduPlane's TECS as measured on real SITL; the lag is
+    # integrated exactly, so the result does not depend on the step)
+    lagged = speed_goal + (s.airspeed_m_s - speed_goal) * math.exp(-dt_s / p.airspeed_tau_s)
+    v = approach(s.airspeed_m_s, lagged, accel * dt_s)
+    if abs(speed_goal - v) < AIRSPEED_SETTLED_M_S:  # settled: no endless exponential tail
+        v = speed_goal
     v = clamp(v, p.airspeed_min_m_s, p.airspeed_max_m_s)
     # roll: toward the coordinated-turn bank for omega_cmd, rate and angle limited
     bank_max = math.radians(p.bank_max_deg)
@@ -197,7 +218,7 @@ def step_plane(p: PlaneParams, s: State, t: Target, dt_s: float) -> State:
     # climb rate
     if alt_goal is not None:
         vz_goal = sqrt_controller(alt_goal - s.alt_m, p.alt_gain_1_s, p.vert_accel_m_s2, dt_s)
-    vz = approach(s.vu_m_s, clamp(vz_goal, vz_low, vz_high), p.vert_accel_m_s2 * dt_s)
+    vz = approach(s.vu_m_s, clamp(vz_goal, vz_low, vz_high), vert_accel * dt_s)
     alt = s.alt_m + 0.5 * (s.vu_m_s + vz) * dt_s
     if alt <= 0.0:  # touch-down: the ground roll takes over from the next step
         return State(x, y, 0.0, v * math.cos(heading), v * math.sin(heading), 0.0, heading,

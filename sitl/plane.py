@@ -1,12 +1,16 @@
-"""ArduPlane 4.x behaviour: a fixed wing that cannot hover.
+"""ArduPlane 4.x behaviour: a fixed wing that cannot hover (measured against real ArduPlane SITL).
 
 Mode numbers are ArduPlane's (MANUAL 0, CIRCLE 1, FBWA 5, AUTO 10, RTL 11, LOITER 12, TAKEOFF 13,
 GUIDED 15, ...).  It takes off only in TAKEOFF mode (climb along its heading to TKOFF_ALT, then
-loiter TKOFF_DIST ahead of home) or from a mission's NAV_TAKEOFF in AUTO; a NAV_TAKEOFF command
-is not supported (ArduPlane answers it UNSUPPORTED, it does not take off in GUIDED).  GUIDED
-loiters about a point: DO_REPOSITION sets it, with the loiter radius in param3 (> 0 clockwise,
-< 0 counter-clockwise, 0: WP_LOITER_RAD).  The physics flies max(radius, minimum turn radius).
-DO_CHANGE_SPEED sets the airspeed, refused (FAILED) outside [AIRSPEED_MIN, AIRSPEED_MAX].
+loiter at WP_LOITER_RAD about a point TKOFF_DIST ahead of where the run began) or from a
+mission's NAV_TAKEOFF in AUTO; a NAV_TAKEOFF *command* is for quadplanes (FAILED, DENIED as
+COMMAND_INT in another frame than LOCAL_OFFSET_NED).  GUIDED loiters about a point, as
+ArduPlane's GUIDED does: DO_REPOSITION (COMMAND_INT only) sets it, param3 > 0 its radius (kept
+until the mode changes; otherwise WP_LOITER_RAD), param4 != 0 counter-clockwise.  The radius
+flown is ArduPlane's, not the one asked for: its L1 loiter settles :func:`l1_loiter_radius_m`
+outside (measured).  The command handlers are in :mod:`sitl.plane_commands`.  A NAV_LAND
+(after DO_LAND_START, say) flies a glide slope from the previous waypoint to the land point,
+flares at LAND_FLARE_ALT, rolls out, stays in AUTO and disarms LAND_DISARMDELAY after stopping.
 At the end of a mission it changes to RTL, as ArduPlane does.
 """
 
@@ -21,16 +25,14 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 from sitl import physics
 from sitl.modes import (
     ACCEPTED,
-    FAILED,
     Behaviour,
-    Command,
     CommandHandler,
     ModeTarget,
     PositionTarget,
-    command_point,
     distance_xy_m,
 )
-from sitl.params import INT16, INT32, ParamDef, ParamTable
+from sitl.params import INT8, INT16, INT32, REAL32, ParamDef, ParamTable
+from sitl.plane_commands import COMMANDS, PlaneGuided
 from sitl.spec import VehicleType
 
 if TYPE_CHECKING:
@@ -39,6 +41,50 @@ if TYPE_CHECKING:
 
 MANUAL, CIRCLE, STABILIZE, FBWA, FBWB, CRUISE = 0, 1, 2, 5, 6, 7
 AUTO, RTL, LOITER, TAKEOFF, GUIDED = 10, 11, 12, 13, 15
+# ArduPlane SITL's defaults (its firmware defaults with sim_vehicle.py's plane.parm on top,
+# as the project's --backend ardupilot starts it): name -> (value, MAVLink type)
+ARDUPLANE_DEFAULTS: dict[str, tuple[float, int]] = {
+    "AIRSPEED_CRUISE": (22.0, REAL32), "AIRSPEED_MIN": (10, INT16), "AIRSPEED_MAX": (30, INT16),
+    "ROLL_LIMIT_DEG": (65.0, REAL32), "PTCH_LIM_MAX_DEG": (25.0, REAL32),
+    "PTCH_LIM_MIN_DEG": (-20.0, REAL32), "WP_LOITER_RAD": (80, INT16),
+    "WP_RADIUS": (50, INT16), "RTL_RADIUS": (0, INT16), "RTL_ALTITUDE": (100.0, REAL32),
+    "RTL_AUTOLAND": (0, INT8), "TKOFF_ALT": (50, INT16), "TKOFF_DIST": (200, INT16),
+    "TKOFF_LVL_ALT": (10, INT16), "TKOFF_ROTATE_SPD": (0.0, REAL32),
+    "NAVL1_PERIOD": (15.0, REAL32), "NAVL1_DAMPING": (0.75, REAL32),
+    "NAVL1_LIM_BANK": (0.0, REAL32), "TECS_CLMB_MAX": (5.0, REAL32),
+    "TECS_SINK_MAX": (5.0, REAL32), "TECS_SINK_MIN": (2.0, REAL32),
+    "TECS_TIME_CONST": (5.0, REAL32), "TECS_SPDWEIGHT": (1.0, REAL32),
+    "LAND_FLARE_ALT": (3.0, REAL32), "LAND_FLARE_SEC": (3.0, REAL32),
+    "LAND_PF_ALT": (10.0, REAL32), "LAND_DISARMDELAY": (20, INT8),
+    "SCALING_SPEED": (15.0, REAL32), "TRIM_THROTTLE": (50, INT8), "THR_MAX": (100, INT8),
+    "FENCE_ENABLE": (0, INT8),
+}
+LAND_APPROACH_SPEED_FRACTION = 0.5  # TECS_LAND_ARSPD -1: halfway between min and cruise
+LAND_AIM_SHORT_M = 25.0  # measured: the glide slope reaches the ground this far short
+# measured: ArduPlane SITL achieves this fraction of the lateral acceleration its L1 loiter asks
+# for, so its PD term holds the plane outside the circle (see l1_loiter_radius_m)
+L1_ACCEL_FRACTION = 0.72
+
+
+def eas2tas_squared(amsl_m: float) -> float:
+    """(true / equivalent airspeed)^2 = sea-level density / density (ISA troposphere)."""
+    ratio = max(1.0 - 0.0065 * amsl_m / 288.15, 0.1)
+    return float(ratio ** -4.2559)
+
+
+def l1_loiter_radius_m(radius_m: float, airspeed_m_s: float, amsl_m: float = 0.0,
+                       l1_period_s: float = 15.0) -> float:
+    """The radius real ArduPlane SITL settles at when asked to loiter at ``radius_m``.
+
+    Its L1 controller scales the radius by EAS2TAS^2 (r0 = s R) and asks for the centripetal
+    acceleration v^2/r plus Kx (r - r0), Kx = (2 pi / NAVL1_PERIOD)^2; the airframe achieves
+    only a fraction eta of it, so the circle flown solves r = r0 + c v^2 / r with
+    c = (1/eta - 1) / Kx.  Fitted to real ArduPlane at 16, 22 and 28 m/s and radii 30-250 m
+    (bench.bench_plane_sim): within 2 m of every measured circle."""
+    r0 = eas2tas_squared(amsl_m) * radius_m
+    kx = (2.0 * math.pi / max(l1_period_s, 1.0)) ** 2
+    c = (1.0 / L1_ACCEL_FRACTION - 1.0) / kx
+    return 0.5 * (r0 + math.sqrt(r0 * r0 + 4.0 * c * airspeed_m_s * airspeed_m_s))
 
 
 class PlaneBehaviour(Behaviour):
@@ -60,56 +106,83 @@ class PlaneBehaviour(Behaviour):
     def __init__(self) -> None:
         super().__init__()
         self.loiter_center: tuple[float, float, float] = (0.0, 0.0, 0.0)
-        self.takeoff_heading_rad = 0.0
+        self.takeoff_start: tuple[float, float, float] | None = None  # x, y, heading
         self.arrived_s: float | None = None
+        self.g = PlaneGuided()
+        self.land_start: tuple[float, float, float] | None = None  # glide slope start
+        self.flaring = False
+        self.stopped_s: float | None = None
 
     def param_defs(self) -> dict[str, ParamDef]:
-        p = physics.PlaneParams()
-        return {
-            "AIRSPEED_CRUISE": ParamDef(p.airspeed_cruise_m_s),
-            "AIRSPEED_MIN": ParamDef(p.airspeed_min_m_s, INT16),
-            "AIRSPEED_MAX": ParamDef(p.airspeed_max_m_s, INT16),
-            "ROLL_LIMIT_DEG": ParamDef(p.bank_max_deg),
-            "WP_LOITER_RAD": ParamDef(p.loiter_radius_m, INT16),
-            "WP_RADIUS": ParamDef(90, INT16), "RTL_RADIUS": ParamDef(0, INT16),
-            "ALT_HOLD_RTL": ParamDef(10000, INT32), "TKOFF_ALT": ParamDef(50, INT16),
-            "TKOFF_DIST": ParamDef(200.0), "TECS_CLMB_MAX": ParamDef(p.climb_m_s),
-            "TECS_SINK_MAX": ParamDef(p.sink_m_s),
-            "BATT_CAPACITY": ParamDef(self.battery_capacity_mah),
-        }
+        defs = {name: ParamDef(value, ptype) for name, (value, ptype)
+                in ARDUPLANE_DEFAULTS.items()}
+        defs["BATT_CAPACITY"] = ParamDef(self.battery_capacity_mah, INT32)
+        return defs
 
     def physics_from_params(self, phys: physics.VehicleParams,
                             params: ParamTable) -> physics.VehicleParams:
         assert isinstance(phys, physics.PlaneParams)
+        low, high = params["AIRSPEED_MIN"], params["AIRSPEED_MAX"]
         return replace(
-            phys, airspeed_min_m_s=params["AIRSPEED_MIN"], airspeed_max_m_s=params["AIRSPEED_MAX"],
-            airspeed_cruise_m_s=params["AIRSPEED_CRUISE"], bank_max_deg=params["ROLL_LIMIT_DEG"],
+            phys, airspeed_min_m_s=low, airspeed_max_m_s=high,
+            airspeed_cruise_m_s=min(max(params["AIRSPEED_CRUISE"], low), high),
+            bank_max_deg=params["ROLL_LIMIT_DEG"],
             loiter_radius_m=max(abs(params["WP_LOITER_RAD"]), 1.0),
             climb_m_s=params["TECS_CLMB_MAX"], sink_m_s=params["TECS_SINK_MAX"],
+            alt_gain_1_s=1.0 / max(params["TECS_TIME_CONST"], 0.5),
+            rotate_speed_m_s=min(max(phys.rotate_speed_m_s, low), high),
         )
 
     def max_speed_m_s(self, v: SimVehicle) -> float:
         return float(v.params["AIRSPEED_MAX"])
 
     def airspeed_m_s(self, v: SimVehicle) -> float:
-        return self.speed_m_s or v.params["AIRSPEED_CRUISE"]
+        """The airspeed demanded now: GUIDED_CHANGE_SPEED, else DO_CHANGE_SPEED, else cruise."""
+        return self.g.airspeed_m_s or self.speed_m_s or v.params["AIRSPEED_CRUISE"]
 
-    def loiter(self, v: SimVehicle, x: float, y: float, alt: float,
-               radius_m: float = 0.0) -> physics.Loiter:
-        """Loiter about a point; radius 0: WP_LOITER_RAD; a negative radius: counter-clockwise."""
-        if radius_m == 0.0:
-            radius_m = v.params["WP_LOITER_RAD"] or 60.0
-        return physics.Loiter(x, y, alt, abs(radius_m), radius_m > 0, self.airspeed_m_s(v))
+    def loiter(self, v: SimVehicle, x: float, y: float, alt: float, radius_m: float = 0.0,
+               ccw: bool | None = None) -> physics.Loiter:
+        """ArduPlane's loiter about a point: radius <= 1 means WP_LOITER_RAD (its sign the
+        direction unless ``ccw`` says so); flown at the radius its L1 controller settles at."""
+        wp_rad = v.params["WP_LOITER_RAD"]
+        if abs(radius_m) <= 1.0:
+            radius_m = abs(wp_rad) if abs(wp_rad) > 1.0 else 60.0
+        if ccw is None:
+            ccw = wp_rad < 0
+        speed = self.airspeed_m_s(v)
+        flown = l1_loiter_radius_m(abs(radius_m), speed, v.origin.alt_m + alt,
+                                   v.params["NAVL1_PERIOD"])
+        return physics.Loiter(x, y, alt, flown, not ccw, speed)
 
     # -- modes ---------------------------------------------------------------------------------
 
     def on_mode_entered(self, v: SimVehicle, mode: int) -> None:
         s = v.state
         self.loiter_center = (s.x_m, s.y_m, s.alt_m)
-        self.guided = self.loiter(v, *self.loiter_center) if self.flying else None
-        if mode == TAKEOFF and not self.flying:
-            self.takeoff_heading_rad = s.heading_rad
-        super().on_mode_entered(v, mode)
+        self.g = PlaneGuided(center=self.loiter_center, ccw=v.params["WP_LOITER_RAD"] < 0)
+        self.speed_m_s = None  # ArduPlane: every mode change forgets DO_CHANGE_SPEED
+        self.guided = None
+        self.takeoff_start = None
+        if mode == TAKEOFF:
+            self._setup_takeoff(v)
+        if mode == AUTO:  # ArduPlane starts (or resumes) its mission on the ground too
+            self.start_mission(v)
+
+    def _setup_takeoff(self, v: SimVehicle) -> None:
+        s = v.state
+        alt = v.home_alt_m + v.params["TKOFF_ALT"]
+        dist = v.params["TKOFF_DIST"]
+        if not self.flying:  # a full take-off: the loiter point is fixed once it rolls
+            self.takeoff_start = (s.x_m, s.y_m, s.heading_rad)
+            return
+        if s.alt_m >= alt:
+            v.statustext(mav.MAV_SEVERITY_INFO, "Above TKOFF alt - loitering")
+            self.guided = self.loiter(v, s.x_m, s.y_m, s.alt_m)
+        else:
+            v.statustext(mav.MAV_SEVERITY_INFO, "Climbing to TKOFF alt then loitering")
+            h = s.heading_rad
+            self.guided = self.loiter(v, s.x_m + dist * math.cos(h), s.y_m + dist * math.sin(h),
+                                      alt)
 
     def fallback_target(self, v: SimVehicle) -> physics.Target:
         if not self.flying:
@@ -117,28 +190,26 @@ class PlaneBehaviour(Behaviour):
         return self.loiter(v, *self.loiter_center)
 
     def _guided_target(self, v: SimVehicle) -> physics.Target:
-        if not self.flying or self.guided is None:
-            return self.fallback_target(v)
-        return self.guided
+        if not self.flying:
+            return physics.Idle()
+        return self.g.target(self, v)
 
     def _takeoff_target(self, v: SimVehicle) -> physics.Target:
         alt = v.home_alt_m + v.params["TKOFF_ALT"]
-        if not self.flying or (v.state.alt_m < alt - 2.0 and self.guided is None):
+        if self.guided is not None:
+            return self.guided
+        if not self.flying or v.state.alt_m < alt - 2.0:
             return physics.Takeoff(alt)
-        if self.guided is None:
-            dist = v.params["TKOFF_DIST"]
-            h = self.takeoff_heading_rad
-            self.guided = self.loiter(v, v.home_x_m + dist * math.cos(h),
-                                      v.home_y_m + dist * math.sin(h), alt)
+        x0, y0, h = self.takeoff_start or (v.home_x_m, v.home_y_m, v.state.heading_rad)
+        dist = v.params["TKOFF_DIST"]
+        self.guided = self.loiter(v, x0 + dist * math.cos(h), y0 + dist * math.sin(h), alt)
         return self.guided
 
     def _rtl_target(self, v: SimVehicle) -> physics.Target:
         if not self.flying:
             return physics.Idle()
-        alt_cm = v.params["ALT_HOLD_RTL"]
-        alt = v.home_alt_m + alt_cm / 100 if alt_cm >= 0 else v.state.alt_m
-        radius = v.params["RTL_RADIUS"] or 0.0
-        return self.loiter(v, v.home_x_m, v.home_y_m, alt, radius)
+        alt = v.home_alt_m + v.params["RTL_ALTITUDE"]
+        return self.loiter(v, v.home_x_m, v.home_y_m, alt, v.params["RTL_RADIUS"])
 
     mode_targets: ClassVar[dict[int, ModeTarget]] = {
         GUIDED: _guided_target, TAKEOFF: _takeoff_target, RTL: _rtl_target,
@@ -149,58 +220,35 @@ class PlaneBehaviour(Behaviour):
         s = v.state
         if not s.on_ground and v.armed:
             self.flying = True
+            self.stopped_s = None
         elif self.flying and s.on_ground:
             self.flying = False
             v.statustext(mav.MAV_SEVERITY_INFO, "Landed")
-            if v.mode == AUTO:
+        if v.armed and s.on_ground and v.mode == AUTO and self.land_start is not None:
+            # ArduPlane disarms LAND_DISARMDELAY after the landing is complete (stopped)
+            if self.stopped_s is None and s.airspeed_m_s < 1.0:
+                self.stopped_s = v.now_s
+            if (self.stopped_s is not None
+                    and v.now_s - self.stopped_s >= v.params["LAND_DISARMDELAY"]):
+                v.statustext(mav.MAV_SEVERITY_INFO, "Auto disarmed")
                 self.disarm(v)
+                self.land_start = None
         super().after_step(v)
 
-    # -- commands ------------------------------------------------------------------------------
+    def on_armed(self, v: SimVehicle) -> None:
+        super().on_armed(v)
+        self.land_start, self.flaring, self.stopped_s = None, False, None
 
-    def cmd_reposition(self, v: SimVehicle, cmd: Command) -> int:
-        flags = int(cmd.params[1]) if math.isfinite(cmd.params[1]) else 0
-        if v.mode != GUIDED and not flags & mav.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE:
-            return FAILED
-        point = command_point(v, cmd)
-        radius = cmd.params[2]
-        if point is None or not math.isfinite(radius):
-            return FAILED
-        target = self.loiter(v, *point, radius)  # ValueError before anything changes
-        if v.mode != GUIDED and self.set_mode(v, GUIDED) != ACCEPTED:
-            return FAILED
-        self.guided = target
-        return ACCEPTED
+    # -- commands (the handlers are in sitl.plane_commands) -------------------------------------
 
-    def cmd_change_speed(self, v: SimVehicle, cmd: Command) -> int:
-        speed = cmd.params[1]
-        if speed in (-1, -2) or cmd.params[0] not in (0, 1):
-            return ACCEPTED if speed in (-1, -2) else FAILED
-        if not v.params["AIRSPEED_MIN"] <= speed <= v.params["AIRSPEED_MAX"]:
-            return FAILED
-        self.speed_m_s = speed
-        if isinstance(self.guided, physics.Loiter):
-            self.guided = replace(self.guided, speed_m_s=speed)
-        return ACCEPTED
-
-    def cmd_rtl(self, v: SimVehicle, cmd: Command) -> int:
-        return self.set_mode(v, RTL)
-
-    def cmd_loiter_unlim(self, v: SimVehicle, cmd: Command) -> int:
-        return self.set_mode(v, LOITER)
-
-    commands: ClassVar[dict[int, CommandHandler]] = {
-        mav.MAV_CMD_DO_REPOSITION: cmd_reposition,
-        mav.MAV_CMD_DO_CHANGE_SPEED: cmd_change_speed,
-        mav.MAV_CMD_NAV_RETURN_TO_LAUNCH: cmd_rtl,
-        mav.MAV_CMD_NAV_LOITER_UNLIM: cmd_loiter_unlim,
-        mav.MAV_CMD_MISSION_START: Behaviour.cmd_mission_start,
-        mav.MAV_CMD_DO_PAUSE_CONTINUE: Behaviour.cmd_pause_continue,
-    }
+    commands: ClassVar[dict[int, CommandHandler]] = COMMANDS
 
     def on_position_target(self, v: SimVehicle, t: PositionTarget) -> None:
-        if v.mode == GUIDED and self.flying and t.use_position:
-            self.guided = self.loiter(v, t.x_m, t.y_m, t.alt_m)
+        """SET_POSITION_TARGET_* in GUIDED: ArduPlane takes only the altitude (never the
+        position or the velocity)."""
+        if v.mode == GUIDED and t.use_position:
+            x, y, _ = self.g.center
+            self.g.center = (x, y, t.alt_m)
 
     def hold_here(self, v: SimVehicle) -> physics.Target:
         """Loiter about the current point (call once and keep it: the centre must not move)."""
@@ -217,6 +265,14 @@ class PlaneBehaviour(Behaviour):
         self.arrived_s = None
         if item.command == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             self.set_mode(v, RTL)
+        elif item.command == mav.MAV_CMD_NAV_LAND:
+            s = v.state
+            self.land_start = (s.x_m, s.y_m, s.alt_m)
+            self.flaring = False
+            prev = v.mission.item(item.seq - 1)
+            if prev is not None and prev.command == mav.MAV_CMD_NAV_WAYPOINT:
+                px, py, palt = self.item_point(v, prev)
+                self.land_start = (px, py, palt)
 
     def item_target(self, v: SimVehicle, item: MissionItem) -> physics.Target:
         x, y, alt = self.item_point(v, item)
@@ -226,21 +282,43 @@ class PlaneBehaviour(Behaviour):
         if not self.flying:
             return physics.Idle()
         if cmd == mav.MAV_CMD_NAV_LAND:
-            return physics.Land() if distance_xy_m(v, x, y) < 200.0 else physics.GoTo(x, y, alt)
+            return self._land_target(v, x, y, alt)
         if cmd in (mav.MAV_CMD_NAV_LOITER_UNLIM, mav.MAV_CMD_NAV_LOITER_TIME,
                    mav.MAV_CMD_NAV_LOITER_TURNS):
-            return self.loiter(v, x, y, alt, item.params[2])
+            radius = item.params[2]
+            return self.loiter(v, x, y, alt, radius, ccw=radius < 0 or None)
         return physics.GoTo(x, y, alt, speed_m_s=self.airspeed_m_s(v))
+
+    def _land_target(self, v: SimVehicle, x: float, y: float, alt: float) -> physics.Target:
+        """The glide slope from the previous waypoint down to the land point, then the flare
+        (LAND_FLARE_ALT above it): wings level, a slow sink to the ground."""
+        s = v.state
+        low, cruise = v.params["AIRSPEED_MIN"], v.params["AIRSPEED_CRUISE"]
+        speed = low + LAND_APPROACH_SPEED_FRACTION * (cruise - low)
+        if self.flaring or s.alt_m - alt <= v.params["LAND_FLARE_ALT"]:
+            self.flaring = True
+            return physics.Land()
+        x0, y0, alt0 = self.land_start or (s.x_m, s.y_m, s.alt_m)
+        span = max(math.hypot(x - x0, y - y0), 1.0)
+        total = max(span - LAND_AIM_SHORT_M, 1.0)  # the slope's end, short of the point
+        ux, uy = (x - x0) / span, (y - y0) / span
+        done_m = max((s.x_m - x0) * ux + (s.y_m - y0) * uy, 0.0)
+        # the altitude one TECS time constant ahead on the slope (TECS's feed-forward), so
+        # the lagging altitude loop stays on the slope
+        lead_m = speed * v.params["TECS_TIME_CONST"]
+        glide_alt = alt0 + (alt - alt0) * min((done_m + lead_m) / total, 1.0)
+        # aim at a point ahead on the line, so the track converges onto it
+        ahead = min(done_m + 3.0 * speed, span + 200.0)
+        return physics.GoTo(x0 + ux * ahead, y0 + uy * ahead, glide_alt, speed_m_s=speed)
 
     def item_done(self, v: SimVehicle, item: MissionItem) -> bool:
         x, y, alt = self.item_point(v, item)
         cmd = item.command
         if cmd == mav.MAV_CMD_NAV_TAKEOFF:
             return self.flying and v.state.alt_m >= alt - 2.0
-        if cmd == mav.MAV_CMD_NAV_LAND:
-            return not self.flying
-        if cmd in (mav.MAV_CMD_NAV_LOITER_UNLIM, mav.MAV_CMD_NAV_RETURN_TO_LAUNCH):
-            return False
+        if cmd in (mav.MAV_CMD_NAV_LAND, mav.MAV_CMD_NAV_LOITER_UNLIM,
+                   mav.MAV_CMD_NAV_RETURN_TO_LAUNCH):
+            return False  # ArduPlane stays on its land item after touching down
         if cmd in (mav.MAV_CMD_NAV_LOITER_TIME, mav.MAV_CMD_NAV_LOITER_TURNS):
             radius = abs(item.params[2]) or v.params["WP_LOITER_RAD"]
             if self.arrived_s is None:
@@ -256,4 +334,5 @@ class PlaneBehaviour(Behaviour):
 
     def mission_end(self, v: SimVehicle) -> None:
         v.statustext(mav.MAV_SEVERITY_INFO, "Mission complete, changing mode to RTL")
-        self.set_mode(v, RTL)
+        if self.set_mode(v, RTL) != ACCEPTED:
+            return

@@ -160,7 +160,8 @@ def test_airborne_limits_hold_for_any_commands(commands: list[tuple[Target, floa
                 assert p.airspeed_min_m_s <= new.airspeed_m_s <= p.airspeed_max_m_s
                 assert abs(new.roll_rad) <= bank_max + 1e-12
                 assert abs(new.roll_rad - state.roll_rad) <= max_roll_step
-                assert -p.sink_m_s - 1e-9 <= new.vu_m_s <= p.climb_m_s + 1e-9 or isinstance(
+                climb_max = p.takeoff_climb_m_s if isinstance(target, Takeoff) else p.climb_m_s
+                assert -p.sink_m_s - 1e-9 <= new.vu_m_s <= climb_max + 1e-9 or isinstance(
                     target, Idle)
                 turn = abs(math.remainder(new.heading_rad - state.heading_rad, 2 * math.pi))
                 if turn > 1e-12:  # the horizontal radius of this step's arc
@@ -183,10 +184,13 @@ def test_takeoff_rolls_rotates_and_climbs_to_altitude() -> None:
     assert all(s.alt_m == 0.0 for s in states[:lift])
     assert states[lift].airspeed_m_s >= PARAMS.airspeed_min_m_s
     assert all(not s.on_ground for s in states[lift:])
-    assert all(s.vu_m_s <= PARAMS.climb_m_s + 1e-9 for s in states)
+    # the take-off climb is at full throttle (ArduPlane's TAKEOFF), steeper than TECS_CLMB_MAX
+    assert all(s.vu_m_s <= PARAMS.takeoff_climb_m_s + 1e-9 for s in states)
+    assert max(s.vu_m_s for s in states) > PARAMS.climb_m_s
     assert states[-1].alt_m == pytest.approx(60.0, abs=0.5)
     assert states[-1].heading_rad == pytest.approx(1.0)  # straight out
-    assert states[-1].airspeed_m_s == pytest.approx(PARAMS.airspeed_cruise_m_s)
+    assert states[-1].airspeed_m_s == pytest.approx(
+        PARAMS.takeoff_airspeed_m_s(PARAMS.airspeed_cruise_m_s))
 
 
 def test_plane_on_the_ground_ignores_goto_and_loiter() -> None:
@@ -240,7 +244,7 @@ def test_velocity_target_sets_course_airspeed_and_climb_rate() -> None:
     assert s.heading_rad == pytest.approx(3 * math.pi / 4, abs=1e-3)
     assert s.airspeed_m_s == PARAMS.airspeed_max_m_s  # |v| = 42 m/s is clamped to the maximum
     assert s.vu_m_s == pytest.approx(2.0)
-    slow = run(flying(), VelocityTarget(1.0, 0.0, 0.0), 0.05, 10.0)[-1]
+    slow = run(flying(), VelocityTarget(1.0, 0.0, 0.0), 0.05, 30.0)[-1]
     assert slow.airspeed_m_s == PARAMS.airspeed_min_m_s  # it cannot slow below stall
 
 
