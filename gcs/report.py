@@ -38,6 +38,7 @@ class RunResult:
     wall_duration_s: float
     mission_mode: str  # "moving" or "static": the mode coverage is measured in
     backend: str
+    control_loop: dict[str, Any] | None = None  # the clock's LoopLag.summary(): did it keep up
 
 
 def _coverage_window(result: RunResult) -> tuple[float, float]:
@@ -119,6 +120,7 @@ def summarize(result: RunResult) -> dict[str, Any]:
         "wall_duration_s": result.wall_duration_s,
         "speedup_achieved": (result.sim_duration_s / result.wall_duration_s
                              if result.wall_duration_s > 0 else None),
+        "control_loop": result.control_loop,
     }
 
 

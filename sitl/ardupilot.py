@@ -231,3 +231,26 @@ async def run_ardupilot(
         except asyncio.CancelledError:
             await stopping
             raise
+
+
+def can_isolate() -> bool:
+    """Whether this machine lets us start a loopback-only network namespace (``unshare -rn``)."""
+    import subprocess
+
+    if shutil.which("unshare") is None or shutil.which("ip") is None:
+        return False
+    try:
+        done = subprocess.run(["unshare", "-rn", "ip", "link", "set", "lo", "up"],
+                              capture_output=True, timeout=10)
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    return done.returncode == 0
+
+
+def isolated_argv(argv: list[str]) -> list[str]:
+    """``argv`` run inside a new user + network namespace whose only interface is loopback.
+
+    Real SITL binds every interface; started (with its ground station) through this, nothing
+    outside the namespace can reach it, and its fixed ports cannot collide with anybody else's.
+    """
+    return ["unshare", "-rn", "sh", "-c", 'ip link set lo up && exec "$0" "$@"', *argv]

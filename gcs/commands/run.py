@@ -20,6 +20,7 @@ from typing import Any
 from gcs.errors import InputError, ScenarioError
 from gcs.scenario import Scenario, load_scenario
 from gcs.station.mission import Mission
+from gcs.station.speedup import parse_speedup
 
 log = logging.getLogger(__name__)
 
@@ -35,8 +36,9 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--backend", choices=["builtin", "ardupilot", "fast"], default="builtin",
                         help="builtin simulator via MAVSDK (default), ArduPilot SITL, or fast "
                              "in-process vehicles")
-    parser.add_argument("--speedup", type=float, default=10.0,
-                        help="simulation speed-up for builtin/ardupilot (default 10); "
+    parser.add_argument("--speedup", type=parse_speedup, default=10.0,
+                        help="simulation speed-up for builtin/ardupilot (default 10), or 'auto': "
+                             "the fastest at which short probe flights kept up on this machine; "
                              "MAVSDK's timeouts are scaled by it")
     parser.add_argument("--db", type=Path, default=None,
                         help="mission database (default: DIR/mission.sqlite, started fresh)")
@@ -104,8 +106,8 @@ class Progress:
 def _handle(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     mode = check_flyable(scenario)
-    if not (math.isfinite(args.speedup) and args.speedup > 0):
-        raise InputError("--speedup must be a positive number")
+    if args.speedup != "auto" and not (math.isfinite(args.speedup) and args.speedup > 0):
+        raise InputError("--speedup must be a positive number or 'auto'")
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     db = args.db or out / "mission.sqlite"
@@ -118,6 +120,11 @@ def _handle(args: argparse.Namespace) -> int:
         else:
             from gcs.station.flown import run_flown
 
+            if args.speedup == "auto":
+                from gcs.station.speedup import pick_speedup
+
+                args.speedup = asyncio.run(pick_speedup(scenario, mode, args.backend))
+                print(f"--speedup auto: flying at {args.speedup:g}x")
             summary = asyncio.run(
                 run_flown(scenario, out, db, mode, progress, backend=args.backend,
                           speedup=args.speedup)
@@ -129,6 +136,12 @@ def _handle(args: argparse.Namespace) -> int:
           f"fuel imbalance {summary['fuel_imbalance']:.3f}, "
           f"{summary['sim_duration_s']:.0f} s simulated in {summary['wall_duration_s']:.1f} s; "
           f"report in {out}")
+    loop = summary.get("control_loop") or {}
+    if args.backend != "fast" and not loop.get("kept_up", True):
+        print(f"gcs: warning: the control loop fell behind the vehicles' clock in "
+              f"{loop['late_ticks']} of {loop['ticks']} ticks (up to {loop['max_late_s']:.2f} s "
+              "late in vehicle time): this result may depend on the machine's load; fly again "
+              "with a lower --speedup or --speedup auto", file=sys.stderr)
     return 0
 
 
@@ -148,6 +161,7 @@ async def run_fast(scenario: Scenario, out: Path, db: Path, mode: str,
         snapshot=run.station.snapshot(), recorder=run.recorder,
         events=all_events(run.station), sim_duration_s=run.world.time_s - sim0,
         wall_duration_s=time.monotonic() - wall0, mission_mode=mode, backend="fast",
+        control_loop=run.station.clock.lag.summary(),
     )
     run.station.store.close()
     return write_report(result, out)

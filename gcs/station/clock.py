@@ -6,6 +6,11 @@
 * :class:`VehicleClock` (flown): mission time comes from the vehicles' own clocks (telemetry
   ``time_s``, aligned per vehicle at first sight), so a run at ``--speedup K`` means the same as a
   real-time one; ticks are paced at ``period / K`` of wall time.
+
+Both keep a :class:`LoopLag`: how many ticks started late on the mission clock (the vehicles'
+time moved on by more than two control periods between two ticks: the station's loop fell
+behind the vehicles), and by how much.  A flown result depends on the loop keeping up, so the
+report carries it (``control_loop`` in ``summary.json``) and the log warns when it does not.
 """
 
 from __future__ import annotations
@@ -24,10 +29,66 @@ log = logging.getLogger(__name__)
 MAX_EXTRAPOLATION_S = 10.0
 SILENT_FLEET_WALL_S = 1.0
 MAX_CLOCK_STEP_S = 2.0  # mission seconds one snapshot may step beyond wall time x speed-up
+# A vehicle that talks but whose clock lags the mission clock by more than this is pulled up to
+# it (separate simulators, e.g. real SITL instances, do not hold a speed-up equally under load);
+# below the station's link timeout, so only silence looks like a lost link.
+MAX_VEHICLE_LAG_S = 1.0
+LATE_TICK_PERIODS = 2.0  # a tick is late when the mission clock stepped more than this x period
+KEPT_UP_LATE_FRACTION = 0.01  # the loop "kept up" when at most this fraction of ticks was late
+LAG_WARNING_WALL_S = 10.0  # at most one lag warning this often
+
+
+class LoopLag:
+    """Ticks of the control loop that started late on the mission (vehicles') clock."""
+
+    def __init__(self, period_s: float) -> None:
+        self.period_s = period_s
+        self.ticks = 0
+        self.late_ticks = 0
+        self.max_late_s = 0.0
+        self.late_total_s = 0.0
+        self.vehicle_lag_corrected_s: dict[str, float] = {}
+        self._last_tick_s: float | None = None
+        self._warned_wall: float | None = None
+
+    def tick(self, now_s: float) -> None:
+        last, self._last_tick_s = self._last_tick_s, now_s
+        if last is None:
+            return
+        self.ticks += 1
+        late_s = (now_s - last) - self.period_s
+        if now_s - last <= LATE_TICK_PERIODS * self.period_s:
+            return
+        self.late_ticks += 1
+        self.late_total_s += late_s
+        self.max_late_s = max(self.max_late_s, late_s)
+        wall = time.monotonic()
+        if self._warned_wall is None or wall - self._warned_wall >= LAG_WARNING_WALL_S:
+            self._warned_wall = wall
+            log.warning("the control loop fell behind the vehicles' clock: a tick %.2f s late "
+                        "in vehicle time (%d of %d ticks late so far); lower --speedup",
+                        late_s, self.late_ticks, self.ticks)
+
+    @property
+    def late_fraction(self) -> float:
+        return self.late_ticks / self.ticks if self.ticks else 0.0
+
+    @property
+    def kept_up(self) -> bool:
+        return self.late_fraction <= KEPT_UP_LATE_FRACTION
+
+    def summary(self) -> dict[str, object]:
+        return {
+            "ticks": self.ticks, "late_ticks": self.late_ticks,
+            "late_fraction": self.late_fraction, "max_late_s": self.max_late_s,
+            "late_total_s": self.late_total_s, "kept_up": self.kept_up,
+            "vehicle_lag_corrected_s": dict(sorted(self.vehicle_lag_corrected_s.items())),
+        }
 
 
 class MissionClock(Protocol):
     period_s: float
+    lag: LoopLag
 
     def now_s(self) -> float: ...
 
@@ -42,6 +103,7 @@ class SimulatedClock:
     def __init__(self, world: SimulatedWorld, period_s: float = 0.1) -> None:
         self.world = world
         self.period_s = period_s
+        self.lag = LoopLag(period_s)
 
     def now_s(self) -> float:
         return self.world.time_s
@@ -53,6 +115,7 @@ class SimulatedClock:
         self.world.step(self.period_s)
         for _ in range(3):  # readers, then workers woken by readers, then their follow-ups
             await asyncio.sleep(0)
+        self.lag.tick(self.now_s())
 
 
 class VehicleClock:
@@ -64,7 +127,10 @@ class VehicleClock:
     period times the speed-up, plus that bound once): a vehicle clock that goes back (a reboot)
     or jumps ahead further (a corrupt ``time_boot_ms``) is re-anchored, i.e. that vehicle's time
     goes on from where it was at the wall clock's pace, and the mission clock (and so every
-    other vehicle's link timeout) is not moved by it.
+    other vehicle's link timeout) is not moved by it.  A vehicle that keeps talking but whose
+    clock falls behind the mission clock by more than ``MAX_VEHICLE_LAG_S`` (it runs slower
+    than the others: separate simulator processes under load) is pulled up to that bound, so
+    it is not taken for a lost link; the total correction per vehicle is kept in ``lag``.
     """
 
     def __init__(self, period_s: float = 0.1, speedup: float = 1.0) -> None:
@@ -78,6 +144,7 @@ class VehicleClock:
         self._now: float | None = None
         self._wall_at_now = time.monotonic()
         self._next_wall = time.monotonic()
+        self.lag = LoopLag(period_s)
 
     def now_s(self) -> float:
         if self._now is None:
@@ -113,6 +180,13 @@ class VehicleClock:
                 self._offsets[vid] = tel.time_s - aligned
                 lead = aligned - wall * self.speedup
             lead = max(lead, best_lead)
+        if self._now is not None and aligned < self._now - MAX_VEHICLE_LAG_S:
+            behind = self._now - MAX_VEHICLE_LAG_S - aligned
+            aligned += behind
+            self._offsets[vid] = tel.time_s - aligned
+            lag = self.lag.vehicle_lag_corrected_s
+            lag[vid] = lag.get(vid, 0.0) + behind
+            lead = max(lead, aligned - wall * self.speedup)
         self._last[vid] = (aligned, lead, wall)
         if self._now is None or aligned > self._now:
             self._now = aligned
@@ -126,3 +200,4 @@ class VehicleClock:
             self._next_wall = time.monotonic()
             delay = 0.0
         await asyncio.sleep(max(delay, 0.0))
+        self.lag.tick(self.now_s())

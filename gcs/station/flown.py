@@ -222,6 +222,7 @@ async def run_flown(
             snapshot=station.snapshot(), recorder=run.recorder, events=all_events(station),
             sim_duration_s=run.clock.now_s() - sim0,
             wall_duration_s=time.monotonic() - wall0, mission_mode=mode, backend=backend,
+            control_loop=run.clock.lag.summary(),
         )
     return write_report(result, out)
 
