@@ -38,6 +38,7 @@ class RunResult:
     wall_duration_s: float
     mission_mode: str  # "moving" or "static": the mode coverage is measured in
     backend: str
+    end_reason: str | None = None  # how the run ended (complete, time, simulator gone, signal)
 
 
 def _coverage_window(result: RunResult) -> tuple[float, float]:
@@ -115,6 +116,8 @@ def summarize(result: RunResult) -> dict[str, Any]:
         "min_keep_out_clearance_m": _keep_out_clearance(result),
         "links_lost": sum(e.kind == EventKind.LINK_LOST for e in result.events),
         "phase": snap.phase.value,
+        "end_reason": result.end_reason or (
+            "mission complete" if snap.phase.value == "complete" else "the run ended"),
         "sim_duration_s": result.sim_duration_s,
         "wall_duration_s": result.wall_duration_s,
         "speedup_achieved": (result.sim_duration_s / result.wall_duration_s

@@ -24,6 +24,12 @@ trusted network or inside a network namespace; the project's tests start it insi
 Each instance is started in its own process group; on cancellation every group gets SIGTERM and,
 after :data:`STOP_TIMEOUT_S`, SIGKILL, and the launcher waits for every child, so no process is
 left behind.
+
+**One instance that exits does not stop the others** (a crashed vehicle costs the fleet one
+vehicle, as the built-in simulator's ``crash:K`` switch does): the launcher announces it with one
+line, the vehicle's own line with ``exited`` and how (see :func:`exit_line`, e.g.
+``copter sysid 3: exited (killed by SIGKILL); sitl.log ends: ...``), and runs on with the rest.
+When the last one has exited it raises :class:`ArduPilotSitlError`.
 """
 
 from __future__ import annotations
@@ -45,6 +51,7 @@ logger = logging.getLogger(__name__)
 BIN_ENV = "ARDUPILOT_SITL_BIN"
 DEFAULTS_ENV = "ARDUPILOT_SITL_DEFAULTS"
 STOP_TIMEOUT_S = 5.0
+LOG_TAIL_LINES = 3  # of an exited instance's sitl.log, in its exit line
 
 BINARY_NAMES: Mapping[VehicleType, str] = {
     VehicleType.COPTER: "arducopter",
@@ -192,6 +199,40 @@ async def _stop_all(procs: list[asyncio.subprocess.Process], timeout_s: float) -
         await asyncio.gather(*waits)
 
 
+def how_it_exited(returncode: int) -> str:
+    """``exit code 3`` / ``killed by SIGKILL`` (asyncio reports a signal as ``-signum``)."""
+    if returncode < 0:
+        try:
+            name = signal.Signals(-returncode).name
+        except ValueError:
+            name = f"signal {-returncode}"
+        return f"killed by {name}"
+    return f"exit code {returncode}"
+
+
+def log_tail(path: pathlib.Path, lines: int = LOG_TAIL_LINES, max_chars: int = 400) -> str:
+    """The last ``lines`` non-empty lines of a console log, joined with `` | `` (bounded)."""
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(0, os.SEEK_END)
+            size = fh.tell()
+            fh.seek(max(0, size - 8192))
+            data = fh.read().decode(errors="replace")
+    except OSError:
+        return ""
+    tail = [line.strip() for line in data.splitlines() if line.strip()][-lines:]
+    text = " | ".join(tail)
+    return text if len(text) <= max_chars else "..." + text[-max_chars:]
+
+
+def exit_line(spec: VehicleSpec, returncode: int, log: pathlib.Path) -> str:
+    """What the launcher announces when one instance exits on its own (one line)."""
+    tail = log_tail(log)
+    said = f"; {log.name} ends: {tail}" if tail else f"; {log.name} is empty"
+    return (f"{spec.type.value} sysid {spec.sysid}: exited ({how_it_exited(returncode)}){said} "
+            f"(full log: {log})")
+
+
 async def run_ardupilot(
     specs: list[VehicleSpec],
     home: Home,
@@ -201,8 +242,9 @@ async def run_ardupilot(
 ) -> None:
     """Start one real SITL instance per spec and run until cancelled (then stop them all).
 
-    Raises :class:`ArduPilotBinaryMissing` before starting anything when a binary is missing, and
-    :class:`ArduPilotSitlError` when an instance exits on its own.
+    An instance that exits on its own is announced (:func:`exit_line`) and the others run on.
+    Raises :class:`ArduPilotBinaryMissing` before starting anything when a binary is missing,
+    and :class:`ArduPilotSitlError` when the last instance has exited.
     """
     launches = plan_launches(specs, home, speedup, workdir)
     procs: list[asyncio.subprocess.Process] = []
@@ -211,18 +253,21 @@ async def run_ardupilot(
             procs.append(await _start(launch))
             announce(address_line(launch.spec))
         pairs = zip(procs, launches, strict=True)
-        exits = {asyncio.ensure_future(proc.wait()): launch for proc, launch in pairs}
+        running = {asyncio.ensure_future(proc.wait()): (proc, launch) for proc, launch in pairs}
+        last = ""
         try:
-            done, _ = await asyncio.wait(exits, return_when=asyncio.FIRST_COMPLETED)
+            while running:
+                done, _ = await asyncio.wait(running, return_when=asyncio.FIRST_COMPLETED)
+                for fut in done:
+                    proc, launch = running.pop(fut)
+                    _signal_group(proc, signal.SIGKILL)  # what it started goes with it
+                    last = exit_line(launch.spec, fut.result(), launch.cwd / "sitl.log")
+                    logger.warning("ArduPilot SITL instance %d: %s", launch.spec.instance, last)
+                    announce(last)
         finally:
-            for fut in exits:
+            for fut in running:
                 fut.cancel()
-        first = next(iter(done))
-        launch = exits[first]
-        raise ArduPilotSitlError(
-            f"ArduPilot SITL instance {launch.spec.instance} ({launch.spec.type.value}) exited "
-            f"with code {first.result()}; see {launch.cwd / 'sitl.log'}."
-        )
+        raise ArduPilotSitlError(f"every ArduPilot SITL instance has exited; the last: {last}")
     finally:
         # Runs on cancellation too; shield it so a second cancel cannot leave orphans.
         stopping = asyncio.ensure_future(_stop_all(procs, STOP_TIMEOUT_S))

@@ -9,19 +9,23 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import logging
 import math
+import signal
 import sys
 import tempfile
 import time
+from collections.abc import Coroutine
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from gcs.errors import InputError, ScenarioError
 from gcs.scenario import Scenario, load_scenario
 from gcs.station.mission import Mission
 
 log = logging.getLogger(__name__)
+T = TypeVar("T")
 
 
 def register(subparsers: Any) -> None:
@@ -111,17 +115,27 @@ def _handle(args: argparse.Namespace) -> int:
     db = args.db or out / "mission.sqlite"
     if args.db is None and db.exists():
         db.unlink()
+    (out / "summary.json").unlink(missing_ok=True)  # a stopped run says whether it wrote one
     progress = Progress(scenario.duration_s, not args.quiet)
+    stop = StopOnSignal()
+    stop.until_the_loop_runs()
     try:
         if args.backend == "fast":
-            summary = asyncio.run(run_fast(scenario, out, db, mode, progress))
+            summary = asyncio.run(stop.around(run_fast(scenario, out, db, mode, progress)))
         else:
             from gcs.station.flown import run_flown
 
-            summary = asyncio.run(
+            summary = asyncio.run(stop.around(
                 run_flown(scenario, out, db, mode, progress, backend=args.backend,
-                          speedup=args.speedup)
-            )
+                          speedup=args.speedup)))
+    except asyncio.CancelledError:
+        if stop.signum is None:
+            raise
+        progress.close()
+        where = (f"its report (so far) is in {out}" if (out / "summary.json").exists()
+                 else "it had not started flying, so there is no report")
+        print(f"gcs: {stop.reason}; the run was stopped and {where}", file=sys.stderr)
+        return 128 + stop.signum
     finally:
         progress.close()
     print(f"coverage {summary['coverage_fraction']:.4f}, cleared {summary['threats_cleared']}, "
@@ -130,6 +144,54 @@ def _handle(args: argparse.Namespace) -> int:
           f"{summary['sim_duration_s']:.0f} s simulated in {summary['wall_duration_s']:.1f} s; "
           f"report in {out}")
     return 0
+
+
+class StopOnSignal:
+    """SIGINT and SIGTERM cancel the run (whatever it is doing, also when the shell started it
+    with SIGINT ignored): the run closes its vehicles, MAVSDK and the simulator and writes its
+    report, then ``asyncio.run`` raises ``CancelledError``.  A second signal is only logged:
+    the first one's clean-up is bounded."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+
+    def until_the_loop_runs(self) -> None:
+        """Before the event loop takes the signals over: both raise KeyboardInterrupt (the
+        CLI's "interrupted"), also SIGINT that the shell had set to be ignored."""
+        def interrupt(signum: int, frame: object) -> None:
+            raise KeyboardInterrupt
+
+        for sig in self.SIGNALS:
+            signal.signal(sig, interrupt)
+
+    @property
+    def reason(self) -> str:
+        return f"stopped by {signal.Signals(self.signum).name}" if self.signum else "running"
+
+    async def around(self, coro: Coroutine[Any, Any, T]) -> T:
+        loop = asyncio.get_running_loop()
+        task = asyncio.current_task()
+        assert task is not None
+
+        def on_signal(signum: int) -> None:
+            if self.signum is not None:
+                log.warning("%s again: already stopping", signal.Signals(signum).name)
+                return
+            self.signum = signum
+            task.cancel(self.reason)
+
+        installed = []
+        for sig in self.SIGNALS:
+            with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
+                loop.add_signal_handler(sig, on_signal, sig)
+                installed.append(sig)
+        try:
+            return await coro
+        finally:
+            for sig in installed:
+                loop.remove_signal_handler(sig)
 
 
 async def run_fast(scenario: Scenario, out: Path, db: Path, mode: str,
@@ -146,20 +208,18 @@ async def run_fast(scenario: Scenario, out: Path, db: Path, mode: str,
     await run.station.run()
     result = RunResult(
         snapshot=run.station.snapshot(), recorder=run.recorder,
-        events=all_events(run.station), sim_duration_s=run.world.time_s - sim0,
+        events=run.station.store.all_events(), sim_duration_s=run.world.time_s - sim0,
         wall_duration_s=time.monotonic() - wall0, mission_mode=mode, backend="fast",
+        end_reason="mission complete" if run.station.finished else "the scenario's time ran out",
     )
     run.station.store.close()
     return write_report(result, out)
 
 
 def all_events(station: Any) -> list[Any]:
-    events: list[Any] = []
-    while True:
-        page = station.store.events(offset=len(events), limit=1000)
-        events.extend(page)
-        if len(page) < 1000:
-            return events
+    """Every event of a station's mission (kept for callers of the command's old helper; the
+    station's store has it: :meth:`gcs.station.store.MissionStore.all_events`)."""
+    return list(station.store.all_events())
 
 
 def temp_db() -> Path:

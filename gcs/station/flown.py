@@ -14,11 +14,8 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import random
-import socket
-import sys
 import time
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,98 +26,26 @@ from gcs.station.clock import VehicleClock
 from gcs.station.config import config_from_scenario
 from gcs.station.mission import Mission
 from gcs.station.scenario_run import Recorder, ScenarioPlayer, start_escort, stop_condition
+from gcs.station.sim_process import (
+    Simulator,
+    SimulatorReport,
+    free_port_base,
+    ports_free,
+    simulator,
+)
+from gcs.station.state import UavRole
 from gcs.station.station import Station, TickHook
 from gcs.station.store import MissionStore
 from gcs.vehicles.base import Vehicle, VehicleKind
 
+__all__ = ["Simulator", "flown_station", "free_port_base", "ports_free", "run_flown",
+           "simulator", "wait_for_fleet"]
+
 log = logging.getLogger(__name__)
 
-SIM_START_TIMEOUT_S = 30.0
 CONNECT_TIMEOUT_S = 60.0
 CONNECT_ATTEMPTS = 3
-
-
-def free_port_base(count: int, stride: int = 10) -> int:
-    """A base port with ``count`` free TCP ports ``base + stride * i`` on 127.0.0.1."""
-    rng = random.Random()
-    for _ in range(50):
-        base = rng.randrange(40000, 60000 - stride * count, stride)
-        if ports_free([base + stride * i for i in range(count)]):
-            return base
-    raise SimulatorError("no free local ports for the simulator; close other simulators")
-
-
-def ports_free(ports: list[int]) -> bool:
-    """Whether the simulator could listen on every one of ``ports`` on 127.0.0.1.
-
-    Probed as the simulator binds them (``SO_REUSEADDR``, as asyncio's servers do), so a port
-    left in TIME_WAIT by an earlier run counts as free, and one somebody listens on does not."""
-    try:
-        for port in ports:
-            with socket.socket() as s:
-                s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-                s.bind(("127.0.0.1", port))
-                s.listen()
-    except OSError:
-        return False
-    return True
-
-
-@dataclass
-class Simulator:
-    process: asyncio.subprocess.Process
-    tcp_ports: list[int]
-
-    async def fault(self, line: str) -> None:
-        assert self.process.stdin is not None
-        self.process.stdin.write((line + "\n").encode())
-        await self.process.stdin.drain()
-
-
-@contextlib.asynccontextmanager
-async def simulator(scenario: Scenario, backend: str, speedup: float) -> AsyncIterator[Simulator]:
-    n = scenario.fleet.uav_count + scenario.convoy.rover_count
-    kinds = (f"{scenario.fleet.uav_kind}:{scenario.fleet.uav_count},"
-             f"rover:{scenario.convoy.rover_count}")
-    base = free_port_base(n)
-    h = scenario.home
-    args = [sys.executable, "-m", "sitl", "--vehicles", kinds,
-            f"--home={h.lat_deg},{h.lon_deg},{h.alt_m},{h.heading_deg}",
-            "--speedup", f"{speedup:g}", "--tcp-base-port", str(base),
-            "--udp-base-port", str(base + 5), "--backend", backend]
-    if backend == "builtin":
-        args += ["--position-delay", "1"]
-    try:
-        proc = await asyncio.create_subprocess_exec(
-            *args, stdin=asyncio.subprocess.PIPE, stdout=asyncio.subprocess.PIPE,
-            stderr=asyncio.subprocess.DEVNULL)
-    except OSError as exc:
-        raise SimulatorError(f"cannot start the simulator: {exc}") from exc
-    try:
-        ports: list[int] = []
-        assert proc.stdout is not None
-        async with asyncio.timeout(SIM_START_TIMEOUT_S):
-            while len(ports) < n:
-                line = (await proc.stdout.readline()).decode()
-                if not line:
-                    raise SimulatorError("the simulator stopped before it printed its addresses")
-                for word in line.split():
-                    if word.startswith("tcp://"):
-                        ports.append(int(word.rsplit(":", 1)[1]))
-        yield Simulator(proc, ports)
-    except TimeoutError as exc:
-        raise SimulatorError(
-            f"the simulator did not print its {n} addresses within {SIM_START_TIMEOUT_S:g} s"
-        ) from exc
-    finally:
-        if proc.returncode is None:
-            proc.terminate()
-            try:
-                async with asyncio.timeout(10.0):
-                    await proc.wait()
-            except TimeoutError:
-                proc.kill()
-                await proc.wait()
+GONE_WAIT_S = 5.0  # wall seconds a run goes on after its simulator exited (links time out)
 
 
 async def connect_vehicles(hub: Any, scenario: Scenario, ports: list[int]) -> dict[str, Vehicle]:
@@ -190,8 +115,10 @@ async def flown_station(
         try:
             station, recorder, clock, console = _flown_station(scenario, vehicles, db, sim,
                                                                speedup)
-            yield FlownRun(station, recorder, clock, console)
-            station.store.close()
+            try:
+                yield FlownRun(station, recorder, clock, console)
+            finally:
+                station.store.close()
         finally:
             for v in vehicles.values():
                 with contextlib.suppress(Exception):
@@ -203,8 +130,12 @@ async def run_flown(
     *, backend: str = "builtin", speedup: float = 10.0,
     extra_hooks: tuple[TickHook, ...] = (), console: list[str] | None = None,
 ) -> dict[str, Any]:
-    """Start the simulator, fly the whole scenario, write the report to ``out``."""
-    from gcs.commands.run import all_events
+    """Start the simulator, fly the whole scenario, write the report to ``out``.
+
+    The report is written however the run ends: the mission complete or out of time, the
+    simulator gone (then :class:`SimulatorError` is raised after the report is written, which
+    says how it ended in ``end_reason``), or cancelled (a signal: ``end_reason`` is the
+    cancellation's message; the cancellation goes on after the report)."""
     from gcs.report import RunResult, write_report
 
     async with simulator(scenario, backend, speedup) as sim, \
@@ -214,16 +145,69 @@ async def run_flown(
             station.hooks.insert(0, _Forward(console, run.console))
         station.hooks += [h for h in (progress, *extra_hooks) if h is not None]
         wall0 = time.monotonic()
-        await wait_for_fleet(station)
-        sim0 = run.clock.now_s()
-        await start_escort(station)
-        await station.run()
+        sim0: float | None = None
+        reason: str | None = None
+        cancelled: asyncio.CancelledError | None = None
+        watch = asyncio.get_running_loop().create_task(sim.watch(), name="simulator-watch")
+        try:
+            await wait_for_fleet(station, gone=lambda: sim.gone is not None)
+            sim0 = run.clock.now_s()
+            if sim.gone is None:
+                await start_escort(station)
+                await _fly_until_done_or_gone(station, sim)
+        except asyncio.CancelledError as exc:
+            cancelled = exc
+            reason = str(exc.args[0]) if exc.args and exc.args[0] else "cancelled"
+        except ConnectionFailed as exc:
+            if sim.gone is None:
+                raise
+            log.debug("waiting for the fleet ended: %s", exc)
+        finally:
+            watch.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await watch
+        if reason is None:
+            reason = sim.gone or _normal_end(station)
         result = RunResult(
-            snapshot=station.snapshot(), recorder=run.recorder, events=all_events(station),
-            sim_duration_s=run.clock.now_s() - sim0,
+            snapshot=station.snapshot(), recorder=run.recorder,
+            events=station.store.all_events(),
+            sim_duration_s=run.clock.now_s() - (sim0 if sim0 is not None else run.clock.now_s()),
             wall_duration_s=time.monotonic() - wall0, mission_mode=mode, backend=backend,
+            end_reason=reason,
         )
-    return write_report(result, out)
+        summary = write_report(result, out)
+        if cancelled is not None:
+            raise cancelled
+        if sim.gone is not None:
+            raise SimulatorError(f"{sim.gone}; the run ended early, its report (so far) is "
+                                 f"in {out}")
+    return summary
+
+
+def _normal_end(station: Station) -> str:
+    if station.finished:
+        return "mission complete"
+    return f"the scenario's time ran out ({station.mission.phase.value})"
+
+
+async def _fly_until_done_or_gone(station: Station, sim: Simulator) -> None:
+    """``station.run()`` until the scenario ends, or soon after the simulator exited: once every
+    UAV's link is lost (the vehicles' clock moves on without them) or GONE_WAIT_S later."""
+    scenario_done = station.stop_when
+
+    def done(m: Mission) -> bool:
+        if scenario_done is not None and scenario_done(m):
+            return True
+        if sim.gone_wall_s is None:
+            return False
+        all_lost = all(u.role == UavRole.LOST or not u.link_ok for u in m.uavs.values())
+        return all_lost or time.monotonic() - sim.gone_wall_s >= GONE_WAIT_S
+
+    station.stop_when = done
+    try:
+        await station.run()
+    finally:
+        station.stop_when = scenario_done
 
 
 def _flown_station(scenario: Scenario, vehicles: dict[str, Vehicle], db: Path, sim: Simulator,
@@ -244,6 +228,7 @@ def _flown_station(scenario: Scenario, vehicles: dict[str, Vehicle], db: Path, s
     station = Station(mission, vehicles, MissionStore(db), clock, scenario.frame(),
                       hooks=[player, recorder], stop_when=stop_condition(scenario, player))
     station.hooks.append(_FaultWriter(sim, pending))
+    station.hooks.append(SimulatorReport(sim, {i: vid for vid, i in sysid.items()}))
     return station, recorder, clock, pending
 
 
@@ -268,11 +253,13 @@ class _FaultWriter:
             stdin.write((self.pending.pop(0) + "\n").encode())
 
 
-async def wait_for_fleet(station: Station, timeout_s: float = 30.0) -> None:
-    """Let the telemetry readers see every vehicle once before the mission starts."""
+async def wait_for_fleet(station: Station, timeout_s: float = 30.0,
+                         gone: Callable[[], bool] = lambda: False) -> None:
+    """Let the telemetry readers see every vehicle once before the mission starts (or until
+    ``gone()`` says the vehicles will not come)."""
     m = station.mission
-    await _run_until(station, lambda: all(u.tel is not None for u in m.uavs.values())
-                     and m.convoy.has_telemetry, timeout_s)
+    await _run_until(station, lambda: gone() or (all(u.tel is not None for u in m.uavs.values())
+                                                 and m.convoy.has_telemetry), timeout_s)
 
 
 async def _run_until(station: Station, done: Any, timeout_s: float) -> None:

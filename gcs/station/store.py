@@ -160,6 +160,15 @@ class MissionStore:
         ).fetchone()
         return None if row is None else threat_from_json(json.loads(row[0]))
 
+    def all_events(self) -> list[Event]:
+        """Every stored event, in order (paged, so a long log is not one query)."""
+        events: list[Event] = []
+        while True:
+            page = self.events(offset=len(events), limit=1000)
+            events.extend(page)
+            if len(page) < 1000:
+                return events
+
     def events(
         self,
         kind: EventKind | None = None,

@@ -7,6 +7,7 @@ import json
 import os
 import pathlib
 import shutil
+import signal
 import subprocess
 import sys
 import textwrap
@@ -201,21 +202,66 @@ async def test_instances_that_ignore_sigterm_are_killed(
     assert not alive(found[0]["pid"]) and not alive(found[0]["child"])
 
 
-async def test_an_instance_that_exits_on_its_own_stops_the_rest(
-    fake_bin: pathlib.Path, tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch
+async def test_an_instance_that_exits_on_its_own_is_announced_and_the_rest_run_on(
+    fake_bin: pathlib.Path, tmp_path: pathlib.Path
 ) -> None:
     (fake_bin / "ardurover").write_text(
         FAKE_SITL.format(python=sys.executable).replace(
-            'os.environ.get("FAKE_SITL_EXIT")', "True"
+            'os.environ.get("FAKE_SITL_EXIT")',
+            'print("EKF3 IMU0 is using GPS", flush=True) or True',
         )
     )
     specs = parse_vehicles("copter,rover")
-    with pytest.raises(ArduPilotSitlError, match=r"instance 1 \(rover\) exited with code 3"):
-        await asyncio.wait_for(
-            run_ardupilot(specs, HOME, 1.0, tmp_path / "run", lambda _: None), timeout=15
-        )
-    found = records(fake_bin)
-    assert found and not [r for r in found if alive(r["pid"]) or alive(r["child"])]
+    task, found, lines = await run_until_started(specs, tmp_path / "run", fake_bin)
+    try:
+        deadline = time.monotonic() + 10
+        while len(lines) < 3 and time.monotonic() < deadline:
+            await asyncio.sleep(0.05)
+        assert lines[2].startswith("rover sysid 2: exited (exit code 3); sitl.log ends: ")
+        assert "EKF3 IMU0 is using GPS" in lines[2]
+        assert str(tmp_path / "run" / "rover-1" / "sitl.log") in lines[2]
+        await asyncio.sleep(0.5)
+        assert not task.done()  # the copter runs on
+        copter = next(r for r in found if "arducopter" in r["argv"][0])
+        assert alive(copter["pid"])
+    finally:
+        await cancel(task)
+    assert not [r for r in records(fake_bin) if alive(r["pid"]) or alive(r["child"])]
+
+
+async def test_a_killed_instance_says_which_signal_and_the_last_one_ends_the_launcher(
+    fake_bin: pathlib.Path, tmp_path: pathlib.Path
+) -> None:
+    specs = parse_vehicles("copter:2")
+    task, found, lines = await run_until_started(specs, tmp_path / "run", fake_bin)
+    by_instance = {int(r["argv"][r["argv"].index("-I") + 1]): r for r in found}
+    os.kill(by_instance[1]["pid"], signal.SIGKILL)
+    deadline = time.monotonic() + 10
+    while len(lines) < 3 and time.monotonic() < deadline:
+        await asyncio.sleep(0.05)
+    assert lines[2].startswith("copter sysid 2: exited (killed by SIGKILL); sitl.log is empty")
+    assert not task.done() and alive(by_instance[0]["pid"])
+    os.kill(by_instance[0]["pid"], signal.SIGTERM)  # the fake exits 0 on SIGTERM
+    with pytest.raises(ArduPilotSitlError,
+                       match=r"every ArduPilot SITL instance has exited; the last: copter sysid 1:"
+                             r" exited \(exit code 0\)"):
+        await asyncio.wait_for(task, timeout=15)
+    assert lines[3].startswith("copter sysid 1: exited (exit code 0)")
+    await asyncio.sleep(0.2)  # SIGKILL is delivered asynchronously
+    assert not [r for r in records(fake_bin) if alive(r["pid"]) or alive(r["child"])]
+
+
+def test_exit_reasons_and_log_tails(tmp_path: pathlib.Path) -> None:
+    assert ardupilot.how_it_exited(0) == "exit code 0"
+    assert ardupilot.how_it_exited(-9) == "killed by SIGKILL"
+    assert ardupilot.how_it_exited(-11) == "killed by SIGSEGV"
+    log = tmp_path / "sitl.log"
+    log.write_text("boot\n\n" + "".join(f"line {i}\n" for i in range(500)))
+    assert ardupilot.log_tail(log) == "line 497 | line 498 | line 499"
+    log.write_text("x" * 5000 + "\n")
+    tail = ardupilot.log_tail(log)
+    assert tail.startswith("...") and len(tail) == 403
+    assert ardupilot.log_tail(tmp_path / "absent.log") == ""
 
 
 def test_bad_speedup_and_empty_fleet_are_refused(fake_bin: pathlib.Path, tmp_path) -> None:
