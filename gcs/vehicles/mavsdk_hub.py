@@ -3,7 +3,9 @@
 MAVSDK handles many systems on one instance; each vehicle gets its own connection (a TCP or UDP
 address).  Its blocking C calls run on this hub's :class:`~concurrent.futures.ThreadPoolExecutor`
 (sized for the fleet) instead of the event loop's small default pool.  MAVSDK's own log lines go
-to the ``gcs.vehicles.mavsdk`` logger instead of stdout.
+to the ``gcs.vehicles.mavsdk`` logger instead of stdout, a line that repeats (a dead link's
+"Sending message failed", dozens a second) summarised by :class:`~gcs.vehicles.mavsdk_log.
+RepeatSummary`: once when it starts, a count every 10 s while it lasts, once when it ends.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import ctypes
 import functools
 import logging
 import math
+import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, TypeVar
@@ -22,6 +25,7 @@ import mavsdk.asyncio as mavsdk_aio
 import mavsdk.logging as mavsdk_logging
 
 from gcs.errors import ConnectionFailed
+from gcs.vehicles.mavsdk_log import RepeatSummary
 
 logger = logging.getLogger(__name__)
 mavsdk_logger = logging.getLogger("gcs.vehicles.mavsdk")
@@ -53,9 +57,27 @@ _LOG_LEVELS = {
 }
 
 
+_repeats = RepeatSummary()  # MAVSDK's log is one per process, and so is this
+LOG_FLUSH_PERIOD_S = 1.0
+
+
 def _route_mavsdk_log(level: Any, message: str, file: str | None, line: int) -> bool:
-    mavsdk_logger.log(_LOG_LEVELS.get(level, logging.INFO), "%s", message)
+    for lvl, text in _repeats.feed(_LOG_LEVELS.get(level, logging.INFO), message,
+                                   time.monotonic()):
+        mavsdk_logger.log(lvl, "%s", text)
     return True  # suppress MAVSDK's own printing
+
+
+def _flush_mavsdk_log(*, everything: bool = False) -> None:
+    for lvl, text in _repeats.flush(time.monotonic(), everything=everything):
+        mavsdk_logger.log(lvl, "%s", text)
+
+
+async def _flush_mavsdk_log_periodically() -> None:
+    """Says when a repeating MAVSDK line has stopped, also when MAVSDK says nothing else."""
+    while True:
+        await asyncio.sleep(LOG_FLUSH_PERIOD_S)
+        _flush_mavsdk_log()
 
 
 def normalize_url(url: str) -> str:
@@ -74,6 +96,7 @@ class MavsdkHub:
         self._systems: dict[int, mavsdk_aio.System] = {}
         self._connections: dict[str, Any] = {}
         self._discovery_lock: asyncio.Lock | None = None
+        self._log_flusher: asyncio.Task[None] | None = None
 
     async def __aenter__(self) -> MavsdkHub:
         await self.start()
@@ -90,6 +113,8 @@ class MavsdkHub:
             mavsdk_aio.ComponentType.GROUND_STATION)
         self._sdk = mavsdk_aio.Mavsdk(config)
         self._discovery_lock = asyncio.Lock()
+        self._log_flusher = asyncio.get_running_loop().create_task(
+            _flush_mavsdk_log_periodically(), name="mavsdk-log-flush")
         if self.timeout_s != MAVSDK_TIMEOUT_S:
             self._set_timeout(self._sdk, self.timeout_s)
 
@@ -212,3 +237,7 @@ class MavsdkHub:
             self._connections.clear()
             await asyncio.get_running_loop().run_in_executor(self._executor, sdk.destroy)
         self._executor.shutdown(wait=False, cancel_futures=True)
+        if self._log_flusher is not None:
+            self._log_flusher.cancel()
+            self._log_flusher = None
+            _flush_mavsdk_log(everything=True)
