@@ -74,7 +74,7 @@ def create_app(
         except BaseException:
             await thread.stop()
             raise
-        view = SnapshotView(GeoView(bridge.frame))
+        view = SnapshotView(GeoView(bridge.frame), bridge.facts, bridge.coverage)
         api_lag = LoopLagMonitor()
         app.state.view = view
         app.state.monitor = runtime

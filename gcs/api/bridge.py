@@ -48,6 +48,7 @@ from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
 
 from gcs.api.errors import StationUnavailable
+from gcs.api.mission_facts import CoverageWindow, StationFacts
 from gcs.api.runtime import StationRuntime
 from gcs.geo import EnuPoint, LocalFrame
 from gcs.scenario import Scenario
@@ -98,6 +99,12 @@ class StationBridge:
         self._published: tuple[int, MissionSnapshot] = (0, station.mission.snapshot())
         self._threats: tuple[int, dict[str, Threat]] = (-1, {})
         self.closed = False
+        cfg = station.mission.config  # read-only: the dashboard's fixed numbers
+        self.facts = StationFacts(
+            detection_range_m=cfg.detection_range_m, dash_speed_m_s=cfg.dash_speed_m_s,
+            fuel_reserve_frac=cfg.fuel_reserve_frac, inspection_time_s=cfg.inspection_time_s,
+            uav_kind=cfg.uav_kind.value)
+        self.coverage = CoverageWindow()  # covered or not at each tick (the last minute's share)
 
     # ---- the station thread's side --------------------------------------------------------
 
@@ -108,6 +115,7 @@ class StationBridge:
     def on_tick(self, mission: Mission, now_s: float) -> None:  # a station tick hook
         self._gate.ticked()
         self.publish()
+        self.coverage.record(self._published[1])
 
     def _enqueue(self, item: _Write[Any]) -> None:  # on the station loop
         if self.closed:

@@ -96,6 +96,20 @@ class UavPublic(BaseModel):
     energy_used_wh: float | None
     battery_remaining_frac: float | None
     assigned_threat_id: str | None
+    armed: bool | None = Field(default=None, description="as the vehicle reports it")
+    last_telemetry_s: float | None = Field(
+        default=None, description="mission clock of the UAV's last telemetry")
+    telemetry_age_s: float | None = Field(
+        default=None, description="seconds since that telemetry (the link's age)")
+    fuel_reserve: float | None = Field(
+        default=None, description="fuel left at which the UAV returns to launch (same units "
+        "as fuel_left)")
+    task: str | None = Field(default=None, description="what the UAV does now, in words")
+    task_target: str | None = Field(
+        default=None, description="toward what: a threat id, 'convoy' or 'home'")
+    task_eta_s: float | None = Field(
+        default=None, description="seconds until it gets there (dash at Va; the inspection's "
+        "time left while inspecting)")
 
 
 class ConvoyPublic(BaseModel):
@@ -129,6 +143,14 @@ class ThreatPublic(BaseModel):
     assigned_uav_id: str | None
     persistent: bool | None
     keep_out_radius_m: float
+    awaiting_verdict: bool = Field(
+        default=False, description="inspected, no UAV over it: the station waits for the "
+        "operator's verdict (POST .../inspection)")
+    ahead_m: float | None = Field(
+        default=None, description="distance ahead of the convoy along its route (None: "
+        "behind it or not on the route's span)")
+    waiting_reason: str | None = Field(
+        default=None, description="why an open threat waits, in the operator's words")
 
 
 NOT_FINITE = ("JSON has no infinity or NaN: a number that is not finite (an unreachable or busy "
@@ -181,12 +203,18 @@ class ProtectionPublic(BaseModel):
     camera_radius_m: float
     turn_radius_m: float
     slots: list[ProtectionSlotPublic]
+    covered_last_min_frac: float | None = Field(
+        default=None, description="share of the last 60 s (escorting or holding) with the "
+        "convoy covered; None before a team escorted")
 
 
 class SnapshotPublic(BaseModel):
     time_s: float
     phase: MissionPhase
     replans: int
+    mission_id: str | None = Field(
+        default=None, description="this station run's id: a new one after a restart")
+    detection_range_m: float | None = Field(default=None, description="D ahead of the convoy")
     uavs: list[UavPublic]
     convoy: ConvoyPublic
     threats: list[ThreatPublic]
@@ -205,6 +233,9 @@ class MissionPublic(BaseModel):
     tile_url: str | None
     reads_need_token: bool
     station: str
+    mission_id: str | None = Field(
+        default=None, description="this station run's id: a new one after a restart")
+    detection_range_m: float | None = Field(default=None, description="D ahead of the convoy")
 
 
 class HealthPublic(BaseModel):

@@ -16,6 +16,13 @@ import numpy as np
 import pymap3d
 from starlette.responses import Response
 
+from gcs.api.mission_facts import (
+    CoverageWindow,
+    RouteCache,
+    StationFacts,
+    threat_wait,
+    uav_task,
+)
 from gcs.geo import EnuPoint, GeoPoint, LocalFrame, heading_rad_to_compass_deg
 from gcs.station.state import (
     ConvoyState,
@@ -155,11 +162,33 @@ def event_views(events: Sequence[Event], geo: GeoView) -> list[dict[str, Any]]:
              "data": d} for e, d in zip(events, datas, strict=True)]
 
 
-class SnapshotView:
-    """A whole :class:`MissionSnapshot` in one conversion (the stream and ``GET /snapshot``)."""
+def uav_extras(u: UavState, snap: MissionSnapshot, facts: StationFacts) -> dict[str, Any]:
+    """What the dashboard's vehicle list shows beyond :func:`uav_view`: the age of the last
+    telemetry, the fuel reserve, the current task toward what, and its ETA."""
+    task, target, eta = uav_task(u, snap, facts)
+    seen = u.last_telemetry_s
+    return {
+        "armed": u.armed, "last_telemetry_s": seen,
+        "telemetry_age_s": None if seen is None else round(max(0.0, snap.time_s - seen), 2),
+        "fuel_reserve": u.fuel_capacity * facts.fuel_reserve_frac,
+        "task": task, "task_target": target, "task_eta_s": eta,
+    }
 
-    def __init__(self, geo: GeoView) -> None:
+
+class SnapshotView:
+    """A whole :class:`MissionSnapshot` in one conversion (the stream and ``GET /snapshot``),
+    with the dashboard's derived fields (:mod:`gcs.api.mission_facts`)."""
+
+    def __init__(self, geo: GeoView, facts: StationFacts | None = None,
+                 coverage: CoverageWindow | None = None) -> None:
         self.geo = geo
+        self.facts = facts or StationFacts()
+        self.coverage = coverage or CoverageWindow()
+        self._route = RouteCache()
+
+    def threat_extras(self, t: Threat, s: MissionSnapshot) -> dict[str, Any]:
+        awaiting, ahead, reason = threat_wait(t, s, self.facts, self._route.get(s.convoy.route))
+        return {"awaiting_verdict": awaiting, "ahead_m": ahead, "waiting_reason": reason}
 
     def snapshot(self, s: MissionSnapshot) -> dict[str, Any]:
         cv = s.convoy
@@ -176,12 +205,18 @@ class SnapshotView:
         orig_c, i = cs[i:i + n_o], i + n_o
         threat_c, i = cs[i:i + len(threats)], i + len(threats)
         slot_c = cs[i:]
+        protection = protection_view(s.protection, slot_c)
+        protection["covered_last_min_frac"] = self.coverage.fraction(s.time_s)
         return {
             "time_s": s.time_s, "phase": s.phase.value, "replans": s.replans,
-            "uavs": [uav_view(u, c) for u, c in zip(s.uavs, cs[:n_u], strict=True)],
+            "mission_id": self.facts.mission_id,
+            "detection_range_m": self.facts.detection_range_m,
+            "uavs": [{**uav_view(u, c), **uav_extras(u, s, self.facts)}
+                     for u, c in zip(s.uavs, cs[:n_u], strict=True)],
             "convoy": convoy_view(cv, convoy_c, route_c, orig_c),
-            "threats": [threat_view(t, c) for t, c in zip(threats, threat_c, strict=True)],
-            "protection": protection_view(s.protection, slot_c),
+            "threats": [{**threat_view(t, c), **self.threat_extras(t, s)}
+                        for t, c in zip(threats, threat_c, strict=True)],
+            "protection": protection,
             "last_decision": decision_view(s.last_decision) if s.last_decision else None,
         }
 

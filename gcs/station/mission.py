@@ -437,6 +437,7 @@ class Mission:
             battery_remaining_frac=tel.battery_remaining_frac if tel else None,
             assigned_threat_id=uav.threat_id,
             last_telemetry_s=uav.last_seen_s,
+            armed=tel.armed if tel else None,
         )
 
     def snapshot(self) -> MissionSnapshot:

@@ -193,6 +193,7 @@ class UavState:
     battery_remaining_frac: float | None = None
     assigned_threat_id: str | None = None
     last_telemetry_s: float | None = None  # mission clock of the last snapshot
+    armed: bool | None = None  # as the vehicle reports it (None before its first telemetry)
 
     @property
     def speed_m_s(self) -> float:

@@ -64,11 +64,12 @@ class Server:
 
 @contextlib.contextmanager
 def running_server(tmp: Path, *, speedup: float = 5.0, env: dict[str, str] | None = None,
-                   args: tuple[str, ...] = (), global_args: tuple[str, ...] = ()
-                   ) -> Iterator[Server]:
+                   args: tuple[str, ...] = (), global_args: tuple[str, ...] = (),
+                   port: int | None = None) -> Iterator[Server]:
     """``gcs [global_args] serve --port P [args]`` with the token ``TOKEN`` (unless ``env``
-    sets ``GCS_API_TOKEN`` to "", then it is generated and read from the first output lines)."""
-    port = free_port()
+    sets ``GCS_API_TOKEN`` to "", then it is generated and read from the first output lines);
+    ``P`` a free port unless given (a restart on the same port)."""
+    port = port or free_port()
     full_env = {**os.environ, "GCS_API_TOKEN": TOKEN, "GCS_DATABASE": str(tmp / "mission.db"),
                 "GCS_SPEEDUP": str(speedup), **(env or {})}
     full_env.pop("GCS_CONFIG", None)

@@ -43,14 +43,16 @@ def test_dashboard_shows_the_fleet_moving_and_reports_a_threat_by_click(tmp_path
             page.fill("#token", TOKEN)
             page.click("#token-form button")
             page.wait_for_function(LIVE, timeout=10_000)
-            assert page.locator("#fuel .fuel-row").count() == len(srv.get("/api/fleet"))
+            assert page.locator("#vehicles tbody tr[data-uav^=uav]").count() == len(
+                srv.get("/api/fleet"))
             before = page.evaluate("window.gcsState.snapshot.uavs.map(u => u.position.coordinates)")
             page.wait_for_timeout(1500)
             after = page.evaluate("window.gcsState.snapshot.uavs.map(u => u.position.coordinates)")
             moved = [a != b for a, b in zip(before, after, strict=True)]
             assert all(moved), (before, after)
 
-            # report a threat by clicking the map where it is (mode "Report threat")
+            # report a threat by clicking the map where it is (mode "Report threat"), then
+            # sending the preview pin
             page.check("input[name=mode][value=threat]")
             spot = point_ahead_of_convoy(srv, 110.0, 20.0)
             geo = srv.to_geo(spot.x_m, spot.y_m)
@@ -59,6 +61,7 @@ def test_dashboard_shows_the_fleet_moving_and_reports_a_threat_by_click(tmp_path
             assert box is not None
             known = {t["id"] for t in srv.get("/api/threats")}
             page.mouse.click(box["x"] + xy["x"], box["y"] + xy["y"])
+            page.click("#pin-send")
             threat = srv.wait_for("the clicked threat", lambda: next(
                 (t for t in srv.get("/api/threats") if t["id"] not in known), None), timeout_s=5)
             reported = srv.to_enu(threat["position"]["coordinates"])
@@ -71,7 +74,7 @@ def test_dashboard_shows_the_fleet_moving_and_reports_a_threat_by_click(tmp_path
             page.locator("#decision").filter(has_text=threat["id"]).wait_for(timeout=5_000)
             assert page.locator("#covered").count() == 1
             page.wait_for_timeout(500)
-            shot = tmp_path / "dashboard.png"
+            shot = tmp_path / "dashboard.png"  # README's picture (GCS_SCREENSHOT)
             page.screenshot(path=str(shot))
             assert shot.stat().st_size > 10_000
             if os.environ.get("GCS_SCREENSHOT"):
@@ -97,6 +100,7 @@ def test_dashboard_shows_the_fleet_moving_and_reports_a_threat_by_click(tmp_path
             last = page.locator(f".waypoint[data-index='{len(route)}'] button")
             last.wait_for(timeout=5_000)
             last.click()
+            page.click("#confirm-ok")  # deleting a waypoint asks first
             srv.wait_for("the waypoint removed", lambda: srv.get("/api/convoy/route")[
                 "waypoints"] == route, timeout_s=5)
             assert not problems, problems  # no script errors, no failed loads so far

@@ -1,5 +1,7 @@
-"""``/docs``: the interactive OpenAPI page, served with Swagger UI from the ``swagger-ui-bundle``
-package instead of a CDN, so it works on a machine with no internet (as field laptops often are).
+"""``/docs``: the interactive OpenAPI page, served with Swagger UI vendored under
+``gcs/api/static/swagger-ui`` (``swagger-ui-dist`` 5.x from npm, with its licence) instead of a
+CDN, so it works on a machine with no internet (as field laptops often are).  Swagger UI 5
+reads the OpenAPI 3.1 schema FastAPI writes.
 """
 
 from __future__ import annotations
@@ -7,10 +9,8 @@ from __future__ import annotations
 from fastapi import APIRouter, FastAPI
 from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import HTMLResponse
-from fastapi.staticfiles import StaticFiles
-from swagger_ui_bundle import swagger_ui_path
 
-ASSETS_PATH = "/docs-assets"
+ASSETS_PATH = "/static/swagger-ui"
 
 router = APIRouter(include_in_schema=False)
 
@@ -27,6 +27,6 @@ async def swagger_ui() -> HTMLResponse:
 
 
 def install_docs(app: FastAPI) -> None:
-    """Serve ``/docs`` and its assets from this machine (the app is built with docs_url=None)."""
+    """Serve ``/docs`` from this machine (the app is built with docs_url=None); its assets are
+    under ``/static`` with the dashboard's."""
     app.include_router(router)
-    app.mount(ASSETS_PATH, StaticFiles(directory=swagger_ui_path), name="docs-assets")

@@ -7,7 +7,7 @@ from fastapi import APIRouter, Request, Response
 from gcs.api.deps import FacadeDep, ReadAuth, ViewDep
 from gcs.api.errors import NotFound
 from gcs.api.schemas import UavPublic
-from gcs.api.views import JsonBody, uav_view
+from gcs.api.views import JsonBody, uav_extras, uav_view
 
 router = APIRouter(prefix="/api/fleet", tags=["fleet"], dependencies=[ReadAuth])
 
@@ -20,7 +20,9 @@ async def list_uavs(facade: FacadeDep, request: Request) -> Response:
 
 @router.get("/{uav_id}", response_model=UavPublic, summary="One UAV")
 async def get_uav(uav_id: str, facade: FacadeDep, view: ViewDep) -> JsonBody:
-    for u in facade.snapshot().uavs:
+    snap = facade.snapshot()
+    for u in snap.uavs:
         if u.uav_id == uav_id:
-            return JsonBody(uav_view(u, view.geo.coords([u.position])[0]))
+            return JsonBody({**uav_view(u, view.geo.coords([u.position])[0]),
+                             **uav_extras(u, snap, view.facts)})
     raise NotFound(f"there is no UAV {uav_id!r}; GET /api/fleet lists them")

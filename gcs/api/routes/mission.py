@@ -34,6 +34,7 @@ async def get_mission(facade: FacadeDep, view: ViewDep, settings: SettingsDep,
         "geofence_max_alt_m": fence.max_alt_m, "tile_url": settings.tile_url,
         "reads_need_token": settings.reads_require_token,
         "station": request.app.state.source,
+        "mission_id": view.facts.mission_id, "detection_range_m": view.facts.detection_range_m,
     })
 
 
@@ -57,6 +58,12 @@ async def get_protection(facade: FacadeDep, view: ViewDep) -> JsonBody:
              summary="start-escort, hold-convoy, resume-convoy or return-all")
 async def post_command(body: CommandCreate, facade: FacadeDep, view: ViewDep) -> JsonBody:
     return JsonBody(view.snapshot(await facade.command(body.command)))
+
+
+@router.get("/token", status_code=204, dependencies=[WriteAuth],
+            summary="Check an operator token without changing anything (204 accepted, 401 not)")
+async def check_token() -> Response:
+    return Response(status_code=204)
 
 
 @router.get("/health", response_model=HealthPublic,

@@ -29,8 +29,9 @@ def _known(facade: MissionFacade, threat_id: str) -> Threat:
         raise NotFound(f"there is no threat {threat_id!r}; GET /api/threats lists them") from None
 
 
-def _one(t: Threat, view: ViewDep) -> dict[str, Any]:
-    return threat_view(t, view.geo.coords([t.position])[0])
+def _one(t: Threat, view: ViewDep, facade: MissionFacade) -> dict[str, Any]:
+    return {**threat_view(t, view.geo.coords([t.position])[0]),
+            **view.threat_extras(t, facade.snapshot())}
 
 
 @router.get("", response_model=list[ThreatPublic], dependencies=[ReadAuth],
@@ -39,16 +40,18 @@ async def list_threats(facade: FacadeDep, view: ViewDep,
                        state: Annotated[ThreatState | None, Query()] = None,
                        offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
                        limit: Annotated[int, Query(ge=1, le=1000)] = 100) -> JsonBody:
-    threats = [t for t in facade.snapshot().threats if state is None or t.state == state]
+    snap = facade.snapshot()
+    threats = [t for t in snap.threats if state is None or t.state == state]
     threats = threats[offset:offset + limit]
     coords = view.geo.coords([t.position for t in threats])
-    return JsonBody([threat_view(t, c) for t, c in zip(threats, coords, strict=True)])
+    return JsonBody([{**threat_view(t, c), **view.threat_extras(t, snap)}
+                     for t, c in zip(threats, coords, strict=True)])
 
 
 @router.get("/{threat_id}", response_model=ThreatPublic, dependencies=[ReadAuth],
             summary="One threat")
 async def get_threat(threat_id: ThreatId, facade: FacadeDep, view: ViewDep) -> JsonBody:
-    return JsonBody(_one(_known(facade, threat_id), view))
+    return JsonBody(_one(_known(facade, threat_id), view, facade))
 
 
 @router.post("", response_model=ThreatPublic, status_code=201, dependencies=[WriteAuth],
@@ -65,7 +68,7 @@ async def report_threat(body: ThreatCreate, facade: FacadeDep, view: ViewDep,
                 raise Conflict(f"Idempotency-Key {idempotency_key!r} was used for a different "
                                f"report (threat {t.threat_id}); use a new key for a new report")
     threat = await facade.report_threat(point, body.note, idempotency_key)
-    return JsonBody(_one(threat, view), status_code=201,
+    return JsonBody(_one(threat, view, facade), status_code=201,
                     headers={"Location": f"/api/threats/{threat.threat_id}"})
 
 
@@ -74,7 +77,8 @@ async def report_threat(body: ThreatCreate, facade: FacadeDep, view: ViewDep,
 async def report_inspection(threat_id: ThreatId, body: InspectionCreate, facade: FacadeDep,
                             view: ViewDep) -> JsonBody:
     _known(facade, threat_id)
-    return JsonBody(_one(await facade.report_inspection(threat_id, body.persistent), view))
+    threat = await facade.report_inspection(threat_id, body.persistent)
+    return JsonBody(_one(threat, view, facade))
 
 
 @router.delete("/{threat_id}", response_model=ThreatPublic, dependencies=[WriteAuth],
@@ -82,4 +86,4 @@ async def report_inspection(threat_id: ThreatId, body: InspectionCreate, facade:
 async def withdraw_threat(threat_id: ThreatId, facade: FacadeDep, view: ViewDep
                           ) -> JsonBody:
     _known(facade, threat_id)
-    return JsonBody(_one(await facade.withdraw_threat(threat_id), view))
+    return JsonBody(_one(await facade.withdraw_threat(threat_id), view, facade))

@@ -1,30 +1,51 @@
-// The dashboard: live stream, side panel, operator actions. API errors are always shown.
+// The dashboard: live stream, stale-data watchdog, station-restart reset, safe operator input.
+// API errors are always shown (except the transient 503s of a station still starting).
 "use strict";
 
 const $ = (sel) => document.querySelector(sel);
-const state = { mission: null, snapshot: null, events: [], ws: null, connected: false };
+const STALE_AFTER_S = 2.0;  // no snapshot for this long: the data on screen is stale
+const state = {
+  mission: null, snapshot: null, events: [], ws: null, connected: false, missionId: null,
+  lastSnapWall: 0, staleS: null, selected: null, pin: null, started: false,
+};
 window.gcsState = state;
 const map = new GcsMap($("#map"));
 window.gcsMap = map;
+const alerts = new GcsAlerts($("#alerts"));
+window.gcsAlerts = alerts;
+let shown = {};  // what each list shows now (re-built only when it changes)
 $("#follow").addEventListener("change", (e) => { map.follow = e.target.checked; });
 map.onPan = () => { $("#follow").checked = false; };
+$("#fit").addEventListener("click", () => map.fitMission(state.snapshot));
 
-// ---- the operator token: entered once, kept for this browser session ----------------------
+// ---- the operator token: checked when entered, kept for this browser session ---------------
 function token() { return sessionStorage.getItem("gcs-token") || ""; }
-function showTokenState() {
-  $("#token-state").textContent = token() ? "token set" : "no token";
-  $("#token-state").className = token() ? "" : "muted";
+function showTokenState(text, cls) {
+  $("#token-state").textContent = text || (token() ? "token set" : "no token");
+  $("#token-state").className = cls || (token() ? "" : "muted");
 }
-$("#token-form").addEventListener("submit", (e) => {
+async function checkToken(value) {
+  const resp = await fetch("/api/token", { headers: { Authorization: `Bearer ${value}` } });
+  return resp.status === 204 ? true : resp.status === 401 ? false : null;
+}
+$("#token-form").addEventListener("submit", async (e) => {
   e.preventDefault();
   const value = $("#token").value.trim();
-  if (value) sessionStorage.setItem("gcs-token", value); else sessionStorage.removeItem("gcs-token");
   $("#token").value = "";
-  showTokenState();
-  if (state.mission) connect(); else start();
+  if (!value) { sessionStorage.removeItem("gcs-token"); showTokenState(); return; }
+  let ok = null;
+  try { ok = await checkToken(value); } catch (err) { ok = null; }
+  if (ok === false) {
+    showTokenState("token rejected", "bad-text");
+    showError("the operator token was not accepted: use the one gcs serve printed");
+    return;
+  }
+  sessionStorage.setItem("gcs-token", value);
+  showTokenState(ok ? "token accepted" : "token set (not checked: station not answering)", ok ? "ok-text" : "warn-text");
+  if (state.started) connect(); else start();
 });
 
-// ---- errors: every failed call ends up here, visibly ------------------------------------
+// ---- errors: every failed call ends up here, visibly ---------------------------------------
 function showError(text) {
   const div = document.createElement("div");
   div.className = "error";
@@ -36,27 +57,40 @@ function showError(text) {
   while ($("#errors").children.length > 4) $("#errors").firstChild.remove();
 }
 
-async function api(method, path, body, extraHeaders) {
-  const headers = { ...(extraHeaders || {}) };
+async function api(method, path, body, opts) {
+  const o = opts || {};
+  const headers = { ...(o.headers || {}) };
   if (token()) headers.Authorization = `Bearer ${token()}`;
   if (body !== undefined) headers["Content-Type"] = "application/json";
   let resp;
   try {
     resp = await fetch(path, { method, headers, body: body === undefined ? undefined : JSON.stringify(body) });
   } catch (err) {
-    showError(`${method} ${path}: the server did not answer (${err.message})`);
+    if (!o.quiet) showError(`${method} ${path}: the server did not answer (${err.message})`);
     throw err;
   }
-  const data = await resp.json().catch(() => null);
+  const data = resp.status === 204 ? null : await resp.json().catch(() => null);
   if (!resp.ok) {
     const detail = (data && (data.detail || data.title)) || resp.statusText;
-    showError(`${method} ${path}: ${resp.status} ${detail}`);
-    if (resp.status === 401) $("#token").focus();
+    if (!(o.quiet && resp.status === 503)) showError(`${method} ${path}: ${resp.status} ${detail}`);
+    if (resp.status === 401) { showTokenState("token needed / rejected", "bad-text"); $("#token").focus(); }
     const err = new Error(detail);
     err.status = resp.status;
     throw err;
   }
   return data;
+}
+
+// a confirmation in the page's own dialog (resolves true for OK)
+function confirmAction(text, okLabel) {
+  const dlg = $("#confirm");
+  $("#confirm-text").textContent = text;
+  $("#confirm-ok").textContent = okLabel || "OK";
+  return new Promise((resolve) => {
+    dlg.addEventListener("close", () => resolve(dlg.returnValue === "ok"), { once: true });
+    dlg.returnValue = "cancel";
+    dlg.showModal();
+  });
 }
 
 // ---- the live stream -------------------------------------------------------------------
@@ -69,157 +103,230 @@ function connect() {
   ws.onopen = () => { if (token()) ws.send(JSON.stringify({ type: "auth", token: token() })); };
   ws.onmessage = (msg) => {
     const m = JSON.parse(msg.data);
-    if (m.type === "snapshot") { state.snapshot = m.data; setLink(true); renderPanel(); }
+    if (m.type === "snapshot") onSnapshot(m.data);
     else if (m.type === "event") addEvent(m.data);
   };
   ws.onclose = (e) => {
-    setLink(false);
+    state.connected = false;
     if (e.code === 4401) showError("the live stream needs the operator token: enter it above");
     retryTimer = setTimeout(connect, 1500);
   };
 }
-function setLink(ok) {
-  state.connected = ok;
-  $("#link").textContent = ok ? "live" : "offline";
-  $("#link").className = `badge ${ok ? "ok" : "bad"}`;
+
+function onSnapshot(s) {
+  if (s.mission_id && state.missionId && s.mission_id !== state.missionId) {
+    resetForNewMission(s.mission_id);
+    return;  // the next snapshot is drawn once the new mission is loaded
+  }
+  if (state.resetting) return;
+  state.missionId = s.mission_id || state.missionId;
+  const first = state.snapshot === null;
+  state.snapshot = s;
+  state.connected = true;
+  state.lastSnapWall = performance.now();
+  if (state.staleS !== null || first) { state.staleS = null; applyStale(); }
+  alerts.fromSnapshot(s, api);
+  renderPanel();
 }
 
+// The station restarted (a new mission id): forget the old mission and load the new one.
+async function resetForNewMission(newId) {
+  if (state.resetting) return;
+  state.resetting = true;
+  const oldId = state.missionId;
+  state.snapshot = null; state.events = []; state.pin = null; state.selected = null;
+  shown = {};
+  $("#events").replaceChildren();
+  $("#threats").replaceChildren("none"); $("#threats").className = "muted";
+  $("#decision").replaceChildren("none yet"); $("#decision").className = "muted";
+  $("#pin-form").hidden = true;
+  alerts.clear();
+  try {
+    state.mission = await api("GET", "/api/mission", undefined, { quiet: true });
+  } catch (err) {
+    state.resetting = false;
+    setTimeout(() => resetForNewMission(newId), 1000);
+    return;
+  }
+  map.setMission(state.mission);
+  map.refit();
+  state.missionId = state.mission.mission_id || newId;
+  alerts.raise("restart", "info", `the station restarted (mission ${oldId} → ${state.missionId}): the page was reset to the new mission`, state.mission.time_s);
+  if (token()) {
+    const ok = await checkToken(token()).catch(() => null);
+    if (ok === false) {
+      sessionStorage.removeItem("gcs-token");
+      showTokenState("token rejected by the restarted station: enter the new one", "bad-text");
+    }
+  }
+  await loadEvents();
+  state.resetting = false;
+}
+
+async function loadEvents() {
+  const since = Math.max(0, state.mission.time_s - 600);
+  try {
+    const evs = await api("GET", `/api/events?since_s=${since}&limit=1000`, undefined, { quiet: true });
+    evs.slice(-100).forEach(addEvent);
+  } catch (err) { /* the stream brings the next ones */ }
+}
+
+const EVENT_LEVEL = {
+  "link-lost": "bad-text", "team-below-minimum": "warn-text", "fuel-reserve": "warn-text",
+  "not-inspected-in-time": "bad-text", "geofence-clamped": "warn-text", "vehicle-error": "warn-text",
+  takeover: "bad-text", "link-restored": "ok-text", released: "ok-text",
+};
 function addEvent(ev) {
   if (state.events.length && ev.seq <= state.events[state.events.length - 1].seq) return;
   state.events.push(ev);
   if (state.events.length > 200) state.events.shift();
+  alerts.fromEvent(ev);
   const li = document.createElement("li");
+  li.dataset.kind = ev.kind;
   const t = document.createElement("span");
   t.className = "t"; t.textContent = `${ev.time_s.toFixed(1)} s`;
-  li.append(t, document.createTextNode(`${ev.kind}: ${ev.message}`));
+  const k = document.createElement("span");
+  k.className = EVENT_LEVEL[ev.kind] || "";
+  k.textContent = `${ev.kind}: `;
+  li.append(t, k, document.createTextNode(ev.message));
   $("#events").prepend(li);
   while ($("#events").children.length > 200) $("#events").lastChild.remove();
 }
 
-// ---- the side panel --------------------------------------------------------------------
-function el(tag, attrs, ...children) {
-  const e = document.createElement(tag);
-  for (const [k, v] of Object.entries(attrs || {})) e.setAttribute(k, v);
-  for (const c of children) e.append(c);
-  return e;
+// ---- stale data: greyed, with its age, when the stream stops --------------------------------
+function applyStale() {
+  const stale = state.staleS !== null;
+  document.body.classList.toggle("stale", stale);
+  const badge = $("#link");
+  if (!state.snapshot) {
+    badge.textContent = state.connected ? "live" : "connecting…";
+    badge.className = "badge bad";
+  } else if (stale) {
+    badge.textContent = `no data ${GcsPanel.duration(state.staleS)}`;
+    badge.className = "badge bad";
+  } else {
+    badge.textContent = "live";
+    badge.className = "badge ok";
+  }
+  const banner = $("#stale-banner");
+  banner.hidden = !stale;
+  if (stale) banner.textContent = `STALE: no data from the station for ${GcsPanel.duration(state.staleS)} — the map shows the last known state`;
+  if (state.snapshot) renderPanel();
 }
-// a cost the API sends as null is not finite (an unreachable UAV): shown as ∞
-const fmt = (x, d = 1, scale = 1) => (x === null || x === undefined ? "∞" : (Number(x) * scale).toFixed(d));
+setInterval(() => {
+  if (!state.snapshot) { applyStale(); return; }
+  const age = (performance.now() - state.lastSnapWall) / 1000;
+  const staleS = age > STALE_AFTER_S ? Math.floor(age) : null;
+  if (staleS !== state.staleS) { state.staleS = staleS; applyStale(); }
+}, 250);
+
+// ---- the side panel --------------------------------------------------------------------
+function select(id) {
+  state.selected = state.selected === id ? null : id;
+  renderPanel();
+  const row = document.querySelector(`#vehicles tr[data-uav="${state.selected}"]`);
+  if (row) row.scrollIntoView({ block: "nearest" });
+}
+window.gcsSelect = select;
 
 function renderPanel() {
   const s = state.snapshot;
   if (!s) return;
+  const P = GcsPanel;
   $("#phase").textContent = s.phase;
-  $("#clock").textContent = `t = ${s.time_s.toFixed(1)} s · re-plans ${s.replans}`;
-  const p = s.protection;
-  $("#protection").replaceChildren(
-    el("div", {}, `team needed ${p.team_needed} · present ${p.team_present} · ${p.mode}`),
-    el("div", { class: p.covered_now ? "covered" : "uncovered", id: "covered" },
-       p.covered_now ? "convoy covered now" : "convoy NOT covered now"),
-  );
-  // bars relative to the UAV that used most: the balance the chapter's dispatch optimises
-  const maxFuel = Math.max(...s.uavs.map((u) => u.fuel_used), 1e-12);
-  $("#fuel").replaceChildren(...s.uavs.map((u) => {
-    const fill = el("span", {});
-    fill.style.width = `${Math.min(100, (100 * u.fuel_used) / maxFuel).toFixed(1)}%`;  // CSSOM: CSP-safe
-    fill.style.background = ROLE_COLOURS[u.role] || "#4ea1ff";
-    const bar = el("div", { class: "bar" }, fill);
-    return el("div", { class: "fuel-row", "data-uav": u.id }, u.id, bar,
-              el("span", { class: "muted", title: `${(u.fuel_left * 1000).toFixed(1)} g left of ${(u.fuel_capacity * 1000).toFixed(0)} g` },
-                 `${(u.fuel_used * 1000).toFixed(2)} g · ${u.role}`));
-  }));
-  renderDecision(s.last_decision);
-  renderThreats(s.threats);
-  renderRoute(s.convoy.original_route.coordinates);
+  $("#clock").textContent = `t = ${s.time_s.toFixed(1)} s · threat re-plans ${s.replans}`;
+  const cv = s.convoy, left = Math.max(0, cv.route_length_m - cv.progress_m);
+  const pct = cv.route_length_m > 0 ? Math.round((100 * cv.progress_m) / cv.route_length_m) : 0;
+  $("#convoy-line").textContent = `convoy ${cv.speed_m_s.toFixed(1)} m/s · ${pct} % · ETA ${cv.arrived ? "arrived" : P.duration(left / Math.max(cv.cruise_speed_m_s, 0.1))}`;
+  P.renderStatus(s, state.staleS);
+  P.renderVehicles(s, state.staleS, state.selected, select);
+  P.renderDecision(s.last_decision, shown);
+  P.renderThreats(s, api, shown);
+  P.renderRoute(s.convoy.original_route.coordinates, api, confirmAction, shown);
 }
 
-// Re-build a list only when what it shows changed (so its buttons stay put under the cursor).
-const shown = {};
-function changed(name, value) {
-  const key = JSON.stringify(value);
-  if (shown[name] === key) return false;
-  shown[name] = key;
-  return true;
+// ---- operator input: look (default), report a threat (preview pin first), add a waypoint ----
+function mode() { return document.querySelector("input[name=mode]:checked").value; }
+function syncMode() {
+  document.body.className = document.body.className.replace(/\bmode-\S+/g, "").trim();
+  document.body.classList.add(`mode-${mode()}`);
+  if (mode() !== "threat") cancelPin();
 }
+for (const r of document.querySelectorAll("input[name=mode]")) r.addEventListener("change", syncMode);
+syncMode();
 
-function renderRoute(coords) {
-  if (!changed("route", coords)) return;
-  $("#route").replaceChildren(...coords.map((c, i) => {
-    const b = el("button", { title: `remove waypoint W${i}` }, "×");
-    b.addEventListener("click", () => api("DELETE", `/api/convoy/route/waypoints/${i}`).catch(() => {}));
-    return el("div", { class: "waypoint", "data-index": String(i) },
-              `W${i} ${c[1].toFixed(5)}, ${c[0].toFixed(5)} `, b);
-  }));
+function cancelPin() { state.pin = null; $("#pin-form").hidden = true; }
+function placePin(sx, sy, geo) {
+  state.pin = geo;
+  const form = $("#pin-form"), wrap = $("#map-wrap");
+  $("#pin-where").textContent = `${geo.lat_deg.toFixed(6)}, ${geo.lon_deg.toFixed(6)}`;
+  $("#pin-note").value = "";
+  form.hidden = false;
+  form.style.left = `${Math.min(sx + 14, wrap.clientWidth - 260)}px`;
+  form.style.top = `${Math.min(sy + 14, wrap.clientHeight - 130)}px`;
+  $("#pin-note").focus();
 }
+$("#pin-cancel").addEventListener("click", cancelPin);
+document.addEventListener("keydown", (e) => { if (e.key === "Escape") cancelPin(); });
+$("#pin-form").addEventListener("submit", async (e) => {
+  e.preventDefault();
+  if (!state.pin) return;
+  const note = $("#pin-note").value.trim();
+  const key = `dash-${Date.now()}-${Math.random().toString(36).slice(2)}`;
+  const body = { ...state.pin, ...(note ? { note } : {}) };
+  try {
+    await api("POST", "/api/threats", body, { headers: { "Idempotency-Key": key } });
+    cancelPin();
+  } catch (err) { /* shown; the pin stays for another try */ }
+});
 
-function renderDecision(d) {
-  if (!d) return;
-  const rows = d.costs.map((c) => el("tr", { class: c.uav_id === d.chosen_uav_id ? "chosen" : "" },
-    el("td", {}, c.uav_id), el("td", {}, fmt(c.fuel_now, 2, 1000)), el("td", {}, fmt(c.time_to_clear_s)),
-    el("td", {}, fmt(c.projected_fuel_if_chosen, 2, 1000)), el("td", {}, fmt(c.projected_max_fuel_if_chosen, 2, 1000)),
-    el("td", {}, c.can_reach_in_time ? "yes" : "no")));
-  $("#decision").className = "";
-  $("#decision").replaceChildren(
-    el("div", {}, `${d.id} at ${d.time_s.toFixed(1)} s: threat ${d.threat_id} → ${d.chosen_uav_id || "none"} (${d.policy})`),
-    el("div", { class: "muted" }, d.reason),
-    el("table", {}, el("tr", {}, el("th", {}, "UAV"), el("th", {}, "f now g"), el("th", {}, "T_i s"),
-      el("th", {}, "P g"), el("th", {}, "P1 g"), el("th", {}, "reach")), ...rows));
-}
-
-const OPEN = new Set(["reported", "detected", "assigned", "inspecting"]);
-function renderThreats(threats) {
-  if (!threats.length || !changed("threats", threats.map((t) => [t.id, t.state, t.assigned_uav_id]))) return;
-  $("#threats").className = "";
-  const sorted = [...threats].sort((a, b) => OPEN.has(b.state) - OPEN.has(a.state) || b.reported_at_s - a.reported_at_s);
-  $("#threats").replaceChildren(...sorted.slice(0, 30).map((t) => {
-    const who = t.assigned_uav_id ? ` · assigned to ${t.assigned_uav_id}` : "";
-    const div = el("div", { class: "threat", "data-threat": t.id, "data-state": t.state },
-      el("span", {}, `${t.id} `), el("span", { class: "state" }, t.state), who,
-      t.note ? el("div", { class: "muted" }, t.note) : "");
-    if (OPEN.has(t.state)) {
-      const act = (label, fn) => { const b = el("button", {}, label); b.addEventListener("click", fn); return b; };
-      div.append(el("div", {},
-        act("Cleared", () => api("POST", `/api/threats/${t.id}/inspection`, { persistent: false })),
-        act("Persistent", () => api("POST", `/api/threats/${t.id}/inspection`, { persistent: true })),
-        act("Withdraw", () => api("DELETE", `/api/threats/${t.id}`))));
-    }
-    return div;
-  }));
-}
-
-// ---- operator actions on the map and the command buttons --------------------------------
 $("#map").addEventListener("click", async (e) => {
   if (map.moved || !state.mission) return;
-  const mode = document.querySelector("input[name=mode]:checked").value;
   const r = $("#map").getBoundingClientRect();
-  const local = map.screenToLocal(e.clientX - r.left, e.clientY - r.top);
+  const sx = e.clientX - r.left, sy = e.clientY - r.top;
+  const local = map.screenToLocal(sx, sy);
   const geo = map.toGeo(local.x, local.y);
-  if (mode === "threat") {
-    const key = `dash-${Date.now()}-${Math.random().toString(36).slice(2)}`;
-    await api("POST", "/api/threats", geo, { "Idempotency-Key": key }).catch(() => {});
-  } else if (mode === "waypoint") {
+  const m = mode();
+  if (m === "look") {
+    const hit = map.pick(state.snapshot, sx, sy);
+    state.selected = hit;
+    renderPanel();
+    const row = hit && document.querySelector(`#vehicles tr[data-uav="${hit}"]`);
+    if (row) row.scrollIntoView({ block: "nearest" });
+  } else if (m === "threat") {
+    placePin(sx, sy, geo);
+  } else if (m === "waypoint") {
     await api("POST", "/api/convoy/route/waypoints", geo).catch(() => {});
   }
 });
+
 for (const b of document.querySelectorAll("button[data-command]")) {
-  b.addEventListener("click", () => api("POST", "/api/mission/commands", { command: b.dataset.command }).catch(() => {}));
+  b.addEventListener("click", async () => {
+    if (b.dataset.command === "return-all" && !(await confirmAction(
+      "Return ALL UAVs to launch? The convoy loses its protection; the escort cannot be resumed from here.", "Return all"))) return;
+    api("POST", "/api/mission/commands", { command: b.dataset.command }).catch(() => {});
+  });
 }
 
-function frame() { map.draw(state.snapshot); requestAnimationFrame(frame); }
+function frame() {
+  if (!state.resetting) map.draw(state.snapshot, { selected: state.selected, stale: state.staleS, pin: state.pin });
+  requestAnimationFrame(frame);
+}
 
 async function start() {
   showTokenState();
+  applyStale();
   try {
-    state.mission = await api("GET", "/api/mission");
+    state.mission = await api("GET", "/api/mission", undefined, { quiet: true });
   } catch (err) {
-    if (err.status !== 401) setTimeout(start, 2000);  // 401: wait for the token form
+    if (err.status !== 401) setTimeout(start, 1000);  // 503 / no answer: a station still starting
     return;
   }
   if (state.started) return;
   state.started = true;
+  state.missionId = state.mission.mission_id || null;
   map.setMission(state.mission);
-  const since = Math.max(0, state.mission.time_s - 600);
-  api("GET", `/api/events?since_s=${since}&limit=1000`).then((evs) => evs.slice(-100).forEach(addEvent)).catch(() => {});
+  loadEvents();
   connect();
   requestAnimationFrame(frame);
 }

@@ -34,6 +34,35 @@ class GcsMap {
     this.origin = mission.origin;
     this.tileUrl = mission.tile_url;
     this.fence = mission.geofence.coordinates[0].map((c) => this.toLocal(c[1], c[0]));
+    this.fenceAlt = [mission.geofence_min_alt_m, mission.geofence_max_alt_m];
+    this.detectionRangeM = mission.detection_range_m || null;
+  }
+
+  refit() { this._fitted = false; }
+
+  // Fit-to-mission: the geofence, the routes and the fleet.
+  fitMission(snap) {
+    const pts = [...(this.fence || [])];
+    if (snap) {
+      for (const c of snap.convoy.route.coordinates) pts.push(this.toLocal(c[1], c[0]));
+      for (const u of snap.uavs) pts.push(this.toLocal(u.position.coordinates[1], u.position.coordinates[0]));
+    }
+    this.follow = false;
+    if (this.onPan) this.onPan();
+    this.fit(pts);
+  }
+
+  // The UAV (or "convoy") drawn within 16 px of a screen point, or null.
+  pick(snap, sx, sy) {
+    if (!snap) return null;
+    let best = null, bestD = 16;
+    const cands = snap.uavs.map((u) => [u.id, u.position.coordinates]);
+    cands.push(["convoy", snap.convoy.position.coordinates]);
+    for (const [id, c] of cands) {
+      const p = this.pt(c), d = Math.hypot(p.x - sx, p.y - sy);
+      if (d < bestD) { best = id; bestD = d; }
+    }
+    return best;
   }
 
   // The first view: the convoy's route with a margin (the whole geofence if there is none).
@@ -105,7 +134,8 @@ class GcsMap {
   }
 
   // ---- drawing ---------------------------------------------------------------------------
-  draw(snap) {
+  draw(snap, opts) {
+    const o = opts || {};
     const c = this.canvas, ctx = this.ctx, dpr = window.devicePixelRatio || 1;
     const w = c.clientWidth, h = c.clientHeight;
     if (c.width !== Math.round(w * dpr) || c.height !== Math.round(h * dpr)) {
@@ -123,11 +153,120 @@ class GcsMap {
       const c0 = snap.convoy.position.coordinates;
       this.centre = this.toLocal(c0[1], c0[0]);
     }
+    this.labels = [];  // placed after everything else, without overlaps
+    this.ctx.globalAlpha = o.stale !== null && o.stale !== undefined ? 0.45 : 1;
+    this._drawHome();
     this._drawRoutes(snap.convoy);
+    this._drawDetectionRange(snap);
     this._drawThreats(snap);
-    this._drawConvoy(snap);
-    for (const u of snap.uavs) this._drawUav(u, snap.protection.camera_radius_m);
+    this._drawConvoy(snap, o.selected === "convoy");
+    this._drawReferences(snap);
+    for (const u of snap.uavs) this._drawUav(u, snap.protection.camera_radius_m, o.selected === u.id);
+    if (o.pin) this._drawPin(o.pin);
+    this._placeLabels();
+    this.ctx.globalAlpha = 1;
     this._drawScaleBar(w, h);
+  }
+
+  // ---- labels: each tried at a few offsets, dropped if it would cover one already placed ----
+  _label(text, x, y, priority, colour) { this.labels.push({ text, x, y, priority, colour }); }
+  _placeLabels() {
+    const ctx = this.ctx, placed = [];
+    ctx.font = "11px system-ui";
+    this.labels.sort((a, b) => b.priority - a.priority);
+    const offsets = [[9, -7], [9, 13], [-9, -7], [-9, 13], [0, -14], [0, 22]];
+    for (const l of this.labels) {
+      const w = ctx.measureText(l.text).width, h = 12;
+      for (const [dx, dy] of offsets) {
+        const x = dx >= 0 ? l.x + dx : l.x + dx - w, y = l.y + dy;
+        const box = { x0: x - 1, y0: y - h + 2, x1: x + w + 1, y1: y + 3 };
+        if (placed.some((b) => box.x0 < b.x1 && box.x1 > b.x0 && box.y0 < b.y1 && box.y1 > b.y0)) continue;
+        placed.push(box);
+        ctx.fillStyle = "#0d1218b0"; ctx.fillRect(box.x0, box.y0, box.x1 - box.x0, box.y1 - box.y0);
+        ctx.fillStyle = l.colour || "#e6edf3"; ctx.fillText(l.text, x, y);
+        break;
+      }
+    }
+  }
+
+  _drawHome() {
+    const ctx = this.ctx, s = this.localToScreen({ x: 0, y: 0 });
+    ctx.strokeStyle = "#e6edf3"; ctx.fillStyle = "#2fbf71"; ctx.lineWidth = 1.5;
+    ctx.beginPath(); ctx.arc(s.x, s.y, 7, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
+    ctx.fillStyle = "#0d1218"; ctx.font = "bold 10px system-ui"; ctx.fillText("H", s.x - 3.5, s.y + 3.5);
+    this._label("home", s.x, s.y, 5, "#8fe3b2");
+  }
+
+  // The detection range D ahead of the convoy along the route it drives.
+  _drawDetectionRange(snap) {
+    const d = snap.detection_range_m || this.detectionRangeM;
+    if (!d) return;
+    const pts = snap.convoy.route.coordinates.map((c) => this.toLocal(c[1], c[0]));
+    if (pts.length < 2) return;
+    let s0 = snap.convoy.progress_m, s1 = s0 + d, acc = 0;
+    const out = [];
+    for (let i = 1; i < pts.length; i++) {
+      const a = pts[i - 1], b = pts[i], seg = Math.hypot(b.x - a.x, b.y - a.y);
+      if (seg <= 0) continue;
+      const lo = Math.max(s0, acc), hi = Math.min(s1, acc + seg);
+      if (hi > lo) {
+        const p = (t) => ({ x: a.x + ((b.x - a.x) * (t - acc)) / seg, y: a.y + ((b.y - a.y) * (t - acc)) / seg });
+        if (!out.length) out.push(p(lo));
+        out.push(p(hi));
+      }
+      acc += seg;
+    }
+    if (out.length < 2) return;
+    const ctx = this.ctx;
+    ctx.strokeStyle = "#f5a52455"; ctx.lineWidth = 12; ctx.lineCap = "round";
+    ctx.beginPath();
+    out.forEach((q, i) => { const sc = this.localToScreen(q); i ? ctx.lineTo(sc.x, sc.y) : ctx.moveTo(sc.x, sc.y); });
+    ctx.stroke(); ctx.lineCap = "butt";
+    const end = this.localToScreen(out[out.length - 1]);
+    ctx.strokeStyle = "#f5a524"; ctx.lineWidth = 2;
+    ctx.beginPath(); ctx.arc(end.x, end.y, 5, 0, 2 * Math.PI); ctx.stroke();
+    this._label(`D = ${Math.round(d)} m`, end.x, end.y, 4, "#f5a524");
+  }
+
+  // Each escort's protection reference (where the chapter's schedule wants it now) and, when
+  // the snapshot carries one, its reference orbit (centre, radius, direction).
+  _drawReferences(snap) {
+    const ctx = this.ctx;
+    const uavs = Object.fromEntries(snap.uavs.map((u) => [u.id, u]));
+    for (const sl of snap.protection.slots || []) {
+      const r = this.pt(sl.reference.coordinates), u = uavs[sl.uav_id];
+      ctx.strokeStyle = "#9fb3c8aa"; ctx.lineWidth = 1;
+      ctx.beginPath(); ctx.arc(r.x, r.y, 4, 0, 2 * Math.PI); ctx.stroke();
+      if (u) {
+        const p = this.pt(u.position.coordinates);
+        ctx.setLineDash([2, 3]); ctx.beginPath(); ctx.moveTo(p.x, p.y); ctx.lineTo(r.x, r.y); ctx.stroke(); ctx.setLineDash([]);
+      }
+    }
+    for (const u of snap.uavs) {
+      const orbit = u.orbit || u.reference_orbit;
+      if (!orbit) continue;
+      const c = orbit.centre || orbit.center;
+      const coords = c && (c.coordinates || c);
+      const radius = orbit.radius_m;
+      if (!coords || !radius) continue;
+      const sc = this.pt(coords), rpx = radius / this.mPerPx;
+      const colour = ROLE_COLOURS[u.role] || "#9fb3c8";
+      ctx.strokeStyle = colour + "99"; ctx.lineWidth = 1.2; ctx.setLineDash([6, 4]);
+      ctx.beginPath(); ctx.arc(sc.x, sc.y, rpx, 0, 2 * Math.PI); ctx.stroke(); ctx.setLineDash([]);
+      // an arrowhead at the top of the circle shows the direction it is flown
+      const cw = orbit.clockwise !== undefined ? orbit.clockwise : orbit.direction === "cw" || orbit.direction === "clockwise" || orbit.direction === 1;
+      const dir = cw ? 1 : -1, ax = sc.x, ay = sc.y - rpx;
+      ctx.fillStyle = colour;
+      ctx.beginPath(); ctx.moveTo(ax + dir * 7, ay); ctx.lineTo(ax - dir * 2, ay - 5); ctx.lineTo(ax - dir * 2, ay + 5); ctx.closePath(); ctx.fill();
+    }
+  }
+
+  _drawPin(geo) {
+    const ctx = this.ctx, s = this.toScreen(geo.lat_deg, geo.lon_deg);
+    ctx.fillStyle = "#f5a524"; ctx.strokeStyle = "#0d1218"; ctx.lineWidth = 1.5;
+    ctx.beginPath(); ctx.moveTo(s.x, s.y); ctx.lineTo(s.x - 7, s.y - 16); ctx.arc(s.x, s.y - 18, 7, Math.PI * 0.83, Math.PI * 0.17);
+    ctx.closePath(); ctx.fill(); ctx.stroke();
+    this._label("new threat?", s.x, s.y - 10, 10, "#f5a524");
   }
 
   _niceStep(targetM) {
@@ -150,6 +289,16 @@ class GcsMap {
       ctx.strokeStyle = Math.abs(y) < 1e-6 ? "#33475c" : "#1c2631";
       ctx.beginPath(); ctx.moveTo(0, s); ctx.lineTo(w, s); ctx.stroke();
     }
+    // coordinates: local metres east / north of home (the events speak in them)
+    ctx.fillStyle = "#6b7b8c"; ctx.font = "10px system-ui";
+    for (let x = Math.ceil(a.x / step) * step; x <= b.x; x += step) {
+      const s = this.localToScreen({ x, y: 0 }).x;
+      ctx.fillText(`${x >= 0 ? "E" : "W"} ${Math.abs(Math.round(x))}`, s + 2, 11);
+    }
+    for (let y = Math.ceil(a.y / step) * step; y <= b.y; y += step) {
+      const s = this.localToScreen({ x: 0, y }).y;
+      ctx.fillText(`${y >= 0 ? "N" : "S"} ${Math.abs(Math.round(y))}`, 2, s - 2);
+    }
   }
 
   _drawScaleBar(w, h) {
@@ -171,6 +320,10 @@ class GcsMap {
     ctx.beginPath();
     this.fence.forEach((p, i) => { const s = this.localToScreen(p); i ? ctx.lineTo(s.x, s.y) : ctx.moveTo(s.x, s.y); });
     ctx.closePath(); ctx.stroke(); ctx.setLineDash([]);
+    const top = this.fence.reduce((p, q) => (q.y > p.y || (q.y === p.y && q.x < p.x) ? q : p));
+    const s = this.localToScreen(top), alt = this.fenceAlt || [];
+    ctx.fillStyle = "#f5a524cc"; ctx.font = "11px system-ui";
+    ctx.fillText(`geofence${alt.length ? ` (alt ${alt[0]}-${alt[1]} m)` : ""}`, s.x + 4, s.y + 13);
   }
 
   _line(coords) {
@@ -190,11 +343,11 @@ class GcsMap {
     convoy.original_route.coordinates.forEach((c, i) => {
       const s = this.pt(c);
       ctx.beginPath(); ctx.arc(s.x, s.y, 4, 0, 2 * Math.PI); ctx.fill();
-      ctx.fillText(`W${i}`, s.x + 6, s.y - 6);
+      this._label(`W${i}`, s.x, s.y, 2);
     });
   }
 
-  _drawConvoy(snap) {
+  _drawConvoy(snap, selected) {
     const ctx = this.ctx, s = this.pt(snap.convoy.position.coordinates);
     const r = snap.protection.camera_radius_m / this.mPerPx;
     const covered = snap.protection.covered_now;
@@ -202,24 +355,44 @@ class GcsMap {
     ctx.strokeStyle = covered ? "#2fbf71" : "#e5484d"; ctx.lineWidth = 2;
     ctx.beginPath(); ctx.arc(s.x, s.y, Math.max(r, 3), 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
     ctx.fillStyle = "#e6edf3"; ctx.fillRect(s.x - 5, s.y - 5, 10, 10);
-    ctx.font = "12px system-ui"; ctx.fillText("convoy", s.x + 8, s.y + 16);
+    if (selected) this._ring(s, 14);
+    this._label("convoy", s.x, s.y, selected ? 9 : 6);
   }
 
-  _drawUav(u, camR) {
+  _ring(s, r) {
+    const ctx = this.ctx;
+    ctx.strokeStyle = "#ffffff"; ctx.lineWidth = 2; ctx.setLineDash([3, 3]);
+    ctx.beginPath(); ctx.arc(s.x, s.y, r, 0, 2 * Math.PI); ctx.stroke(); ctx.setLineDash([]);
+  }
+
+  _drawUav(u, camR, selected) {
     const ctx = this.ctx, s = this.pt(u.position.coordinates);
-    const colour = ROLE_COLOURS[u.role] || "#e6edf3";
+    const colour = u.link_ok ? ROLE_COLOURS[u.role] || "#e6edf3" : "#8b98a5";
     ctx.fillStyle = colour + "22"; ctx.strokeStyle = colour + "88"; ctx.lineWidth = 1;
     ctx.beginPath(); ctx.arc(s.x, s.y, Math.max(camR / this.mPerPx, 2), 0, 2 * Math.PI);
     ctx.fill(); ctx.stroke();
     const a = (u.heading_deg * Math.PI) / 180;  // compass: clockwise from north
-    const fx = Math.sin(a), fy = -Math.cos(a);  // screen direction of the heading
+    ctx.save(); ctx.translate(s.x, s.y); ctx.rotate(a);  // drawn nose up (north), turned to heading
     ctx.fillStyle = colour; ctx.strokeStyle = "#0d1218"; ctx.lineWidth = 1;
-    ctx.beginPath();
-    ctx.moveTo(s.x + fx * 11, s.y + fy * 11);
-    ctx.lineTo(s.x - fx * 7 - fy * 6, s.y - fy * 7 + fx * 6);
-    ctx.lineTo(s.x - fx * 7 + fy * 6, s.y - fy * 7 - fx * 6);
-    ctx.closePath(); ctx.fill(); ctx.stroke();
-    ctx.fillStyle = "#e6edf3"; ctx.font = "11px system-ui"; ctx.fillText(u.id, s.x + 10, s.y - 8);
+    if (u.kind === "plane") {  // a fixed wing: fuselage, wings and tail
+      ctx.beginPath();
+      ctx.moveTo(0, -12); ctx.lineTo(2, -4); ctx.lineTo(12, 0); ctx.lineTo(12, 3); ctx.lineTo(2, 2);
+      ctx.lineTo(1.5, 8); ctx.lineTo(5, 11); ctx.lineTo(5, 13); ctx.lineTo(0, 11.5); ctx.lineTo(-5, 13);
+      ctx.lineTo(-5, 11); ctx.lineTo(-1.5, 8); ctx.lineTo(-2, 2); ctx.lineTo(-12, 3); ctx.lineTo(-12, 0);
+      ctx.lineTo(-2, -4); ctx.closePath(); ctx.fill(); ctx.stroke();
+    } else {  // a copter: four rotors on an X and a nose mark
+      ctx.strokeStyle = colour; ctx.lineWidth = 2;
+      ctx.beginPath(); ctx.moveTo(-7, -7); ctx.lineTo(7, 7); ctx.moveTo(7, -7); ctx.lineTo(-7, 7); ctx.stroke();
+      ctx.lineWidth = 1;
+      for (const [x, y] of [[-7, -7], [7, -7], [7, 7], [-7, 7]]) {
+        ctx.beginPath(); ctx.arc(x, y, 3.5, 0, 2 * Math.PI); ctx.stroke();
+      }
+      ctx.beginPath(); ctx.moveTo(0, -13); ctx.lineTo(4, -5); ctx.lineTo(-4, -5); ctx.closePath(); ctx.fill();
+    }
+    ctx.restore();
+    if (selected) this._ring(s, 17);
+    if (u.taken_over) { ctx.strokeStyle = "#e5484d"; ctx.lineWidth = 2; ctx.beginPath(); ctx.arc(s.x, s.y, 20, 0, 2 * Math.PI); ctx.stroke(); }
+    this._label(u.link_ok ? u.id : `${u.id} LOST`, s.x, s.y, selected ? 9 : 7, u.link_ok ? "#e6edf3" : "#ff9a9d");
   }
 
   _drawThreats(snap) {
@@ -242,8 +415,8 @@ class GcsMap {
       ctx.beginPath();
       ctx.moveTo(s.x, s.y - 8); ctx.lineTo(s.x + 8, s.y); ctx.lineTo(s.x, s.y + 8); ctx.lineTo(s.x - 8, s.y);
       ctx.closePath(); st.fill ? ctx.fill() : ctx.stroke();
-      ctx.fillStyle = "#e6edf3"; ctx.font = "11px system-ui";
-      ctx.fillText(`${t.id} ${t.state}`, s.x + 10, s.y + 4);
+      const open = ["reported", "detected", "assigned", "inspecting"].includes(t.state);
+      this._label(t.awaiting_verdict ? `${t.id} verdict?` : `${t.id} ${t.state}`, s.x, s.y, open ? 8 : 1, t.awaiting_verdict ? "#ffd27a" : undefined);
     }
   }
 

@@ -1,0 +1,149 @@
+"""What the operator's dashboard needs beyond the station's snapshot, derived at the API's edge.
+
+Read-only: nothing here changes the station.  :class:`StationFacts` holds the mission's fixed
+numbers (detection range D, dash speed Va, fuel reserve, inspection time) and an id of this
+station run (a restarted station has a new one: the page resets); :class:`CoverageWindow` keeps
+whether the convoy was covered at each control-loop tick of the last minutes (fed by the
+bridge on the station's thread, read on the API's); :func:`uav_task` and :func:`threat_wait`
+put a UAV's task with its ETA and the reason a threat waits into plain fields.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import uuid
+from collections import deque
+from dataclasses import dataclass, field
+
+from gcs.geo import EnuPoint
+from gcs.planner.route import Route
+from gcs.station.state import MissionPhase, MissionSnapshot, Threat, ThreatState, UavRole, UavState
+
+COVERAGE_WINDOW_S = 60.0
+_COUNTED_PHASES = frozenset({MissionPhase.ESCORTING, MissionPhase.HOLDING})
+
+
+def new_mission_id() -> str:
+    return uuid.uuid4().hex[:12]
+
+
+@dataclass(frozen=True)
+class StationFacts:
+    """The numbers of the running mission the page shows (from its :class:`MissionConfig`)."""
+
+    mission_id: str = field(default_factory=new_mission_id)
+    detection_range_m: float = 300.0  # D
+    dash_speed_m_s: float = 15.0  # Va
+    fuel_reserve_frac: float = 0.2
+    inspection_time_s: float = 10.0
+    uav_kind: str = "copter"
+
+
+class CoverageWindow:
+    """Ticks of the last ``keep_s`` seconds (mission clock) with whether the convoy was covered;
+    only ticks of a formed team escorting or holding the convoy count."""
+
+    def __init__(self, keep_s: float = 2 * COVERAGE_WINDOW_S) -> None:
+        self.keep_s = keep_s
+        self._ticks: deque[tuple[float, bool]] = deque()
+        self._lock = threading.Lock()
+
+    def record(self, snap: MissionSnapshot) -> None:
+        """(station thread) One tick's snapshot."""
+        if snap.phase not in _COUNTED_PHASES or snap.convoy.arrived:
+            return
+        with self._lock:
+            self._ticks.append((snap.time_s, snap.protection.covered_now))
+            while self._ticks and self._ticks[0][0] < snap.time_s - self.keep_s:
+                self._ticks.popleft()
+
+    def fraction(self, now_s: float, window_s: float = COVERAGE_WINDOW_S) -> float | None:
+        """Share of the counted ticks in ``[now_s - window_s, now_s]`` with the convoy covered;
+        None when there is none (no team escorting in that time)."""
+        with self._lock:
+            flags = [c for t, c in self._ticks if now_s - window_s <= t <= now_s]
+        return sum(flags) / len(flags) if flags else None
+
+
+def _eta(distance_m: float, speed_m_s: float) -> float | None:
+    return round(distance_m / speed_m_s, 1) if speed_m_s > 0 else None
+
+
+def uav_task(u: UavState, snap: MissionSnapshot, facts: StationFacts
+             ) -> tuple[str, str | None, float | None]:
+    """``(task, target, eta_s)``: what the UAV does now in a few words, toward what (a threat
+    id, "convoy" or "home"), and the seconds until it gets there (at Va for dashes; the
+    inspection's time left while inspecting), or None."""
+    threats = {t.threat_id: t for t in snap.threats}
+    t = threats.get(u.assigned_threat_id) if u.assigned_threat_id else None
+    if u.role == UavRole.DISPATCHED and t is not None:
+        return (f"to threat {t.threat_id}", t.threat_id,
+                _eta(u.position.distance_xy_m(t.position), facts.dash_speed_m_s))
+    if u.role == UavRole.INSPECTING and t is not None:
+        left = max(0.0, t.updated_at_s + facts.inspection_time_s - snap.time_s)
+        return (f"inspecting {t.threat_id}", t.threat_id, round(left, 1))
+    if u.role == UavRole.RETURNING:
+        return ("back to the convoy", "convoy",
+                _eta(u.position.distance_xy_m(snap.convoy.position), facts.dash_speed_m_s))
+    if u.role == UavRole.ESCORTING:
+        return ("escorting the convoy", "convoy", None)
+    if u.role == UavRole.LAUNCHING:
+        return (f"climbing to {u.altitude_layer_m:.0f} m", None, None)
+    if u.role == UavRole.RETURNING_TO_LAUNCH:
+        return ("returning to launch", "home", None)
+    if u.role == UavRole.LOST:
+        return ("no link: out of the mission", None, None)
+    return ("on the ground", None, None)
+
+
+class RouteCache:
+    """The planner's polyline of the convoy's route, rebuilt only when the route changes."""
+
+    def __init__(self) -> None:
+        self._key: tuple[EnuPoint, ...] | None = None
+        self._route: Route | None = None
+
+    def get(self, points: tuple[EnuPoint, ...]) -> Route | None:
+        if points != self._key:
+            self._key = points
+            self._route = (Route.from_waypoints([[p.x_m, p.y_m] for p in points])
+                           if len(points) >= 2 else None)
+        return self._route
+
+
+def threat_wait(t: Threat, snap: MissionSnapshot, facts: StationFacts, route: Route | None
+                ) -> tuple[bool, float | None, str | None]:
+    """``(awaiting_verdict, ahead_m, waiting_reason)`` of a threat: whether the station waits
+    for the operator's verdict on it (inspected, no UAV over it any more), how far ahead of the
+    convoy along its route it is (None off the route's span or behind), and why an open
+    threat waits, in the operator's words (None when it does not wait)."""
+    ahead: float | None = None
+    if route is not None:
+        arc, _off = route.project([[t.position.x_m, t.position.y_m]])
+        a = float(arc[0]) - snap.convoy.progress_m
+        ahead = round(a, 1) if a >= 0.0 and math.isfinite(a) else None
+    busy = {u.assigned_threat_id for u in snap.uavs if u.assigned_threat_id}
+    awaiting = t.state == ThreatState.INSPECTING and t.threat_id not in busy
+    d = facts.detection_range_m
+    reason: str | None = None
+    if awaiting:
+        who = f" by {t.assigned_uav_id}" if t.assigned_uav_id else ""
+        reason = f"inspected{who}: the station waits for your verdict (cleared or persistent)"
+    elif t.state == ThreatState.REPORTED:
+        if ahead is None:
+            reason = f"not ahead of the convoy on its route (D = {d:.0f} m)"
+        elif ahead > d:
+            reason = f"beyond the detection range: {ahead:.0f} m ahead, D = {d:.0f} m"
+        elif snap.phase in (MissionPhase.IDLE, MissionPhase.LAUNCHING):
+            reason = "the team has not formed yet"
+        else:
+            reason = f"{ahead:.0f} m ahead, within D = {d:.0f} m: detected at the next tick"
+    elif t.state == ThreatState.DETECTED:
+        if snap.phase in (MissionPhase.IDLE, MissionPhase.LAUNCHING):
+            reason = "the team has not formed yet: dispatched once it has"
+        else:
+            last = snap.last_decision
+            why = last.reason if last is not None and last.threat_id == t.threat_id else None
+            reason = f"waiting for a free UAV{': ' + why if why else ''}"
+    return awaiting, ahead, reason

@@ -1,0 +1,342 @@
+"""The operator's dashboard as an operator uses it (issue 12), in Debian's chromium against a real
+``gcs serve``: the vehicle list against ``/api/fleet``, honest status and alerts, safe input,
+stale data when the station stops, a station restart resetting the page, and ``/docs``.
+
+Screenshots are kept under the test's tmp dir, or under ``$GCS_DASHBOARD_SHOTS`` when set.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from gcs.scenario import load_scenario
+from tests.api.server import (
+    TOKEN,
+    Server,
+    free_port,
+    point_ahead_of_convoy,
+    running_server,
+    stop,
+)
+
+CHROMIUM = "/usr/bin/chromium"
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+         "--disable-component-update", "--disable-sync", "--no-first-run"]
+LIVE = "() => Boolean(window.gcsState.snapshot && window.gcsState.connected)"
+SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
+pytestmark = [
+    pytest.mark.e2e,
+    pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="needs Debian's chromium (.ci/run)"),
+]
+playwright_api = pytest.importorskip("playwright.sync_api")
+
+
+@pytest.fixture
+def shots(tmp_path: Path) -> Iterator[Path]:
+    out = tmp_path / "shots"
+    out.mkdir()
+    yield out
+    keep = os.environ.get("GCS_DASHBOARD_SHOTS")
+    if keep:
+        Path(keep).mkdir(parents=True, exist_ok=True)
+        for f in out.glob("*.png"):
+            shutil.copy(f, Path(keep) / f.name)
+
+
+@pytest.fixture
+def browser() -> Iterator[Any]:
+    with playwright_api.sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        try:
+            yield b
+        finally:
+            b.close()
+
+
+def open_page(browser: Any, srv: Server, problems: list[str]) -> Any:
+    page = browser.new_page(viewport={"width": 1600, "height": 900})
+    page.on("pageerror", lambda exc: problems.append(str(exc)))
+    page.goto(srv.url + "/")
+    page.fill("#token", TOKEN)
+    page.click("#token-form button")
+    page.wait_for_function(LIVE, timeout=15_000)
+    return page
+
+
+def click_at(page: Any, srv: Server, x_m: float, y_m: float) -> None:
+    geo = srv.to_geo(x_m, y_m)
+    xy = page.evaluate(f"window.gcsMap.toScreen({geo['lat_deg']}, {geo['lon_deg']})")
+    box = page.locator("#map").bounding_box()
+    page.mouse.click(box["x"] + xy["x"], box["y"] + xy["y"])
+
+
+def row_cells(page: Any, uav_id: str) -> dict[str, str]:
+    row = page.locator(f"#vehicles tr[data-uav='{uav_id}']")
+    return {c: row.locator(f"td.{c}").inner_text().strip()
+            for c in ("mode", "armed", "fuel-cell", "alt", "speed", "link", "task")}
+
+
+def alert(page: Any, key: str) -> Any:
+    return page.locator(f"#alerts .alert[data-key='{key}']")
+
+
+def test_operator_runs_a_mission_from_the_page(tmp_path: Path, browser: Any, shots: Path
+                                               ) -> None:
+    """Default fleet at 5x: vehicle list = /api/fleet, the token checked when entered, look as
+    the starting mode, a preview pin with a note, a threat beyond D with its reason, the verdict
+    alert, confirmations; then the station stops (stale) and restarts (the page resets)."""
+    port = free_port()
+    problems: list[str] = []
+    with running_server(tmp_path / "first", speedup=5.0, port=port) as srv:
+        srv.wait_for("the convoy to move", lambda: (
+            (s := srv.get("/api/snapshot"))["phase"] == "escorting"
+            and s["convoy"]["speed_m_s"] > 1.0), timeout_s=90)
+        page = browser.new_page(viewport={"width": 1600, "height": 900})
+        page.on("pageerror", lambda exc: problems.append(str(exc)))
+        page.goto(srv.url + "/")
+        # the token is checked when it is entered: a wrong one is refused and not kept
+        page.fill("#token", "wrong-token-000000000000")
+        page.click("#token-form button")
+        page.locator("#token-state", has_text="token rejected").wait_for(timeout=5_000)
+        assert page.evaluate("sessionStorage.getItem('gcs-token')") is None
+        page.fill("#token", TOKEN)
+        page.click("#token-form button")
+        page.locator("#token-state", has_text="token accepted").wait_for(timeout=5_000)
+        page.wait_for_function(LIVE, timeout=15_000)
+        assert not page.locator("#errors .error", has_text="503").count()  # no start-up toast
+
+        # the top bar fits on one row at 1,600 px
+        bar = page.evaluate("(() => { const b = document.querySelector('#topbar');"
+                            " return [b.scrollWidth, b.clientWidth, b.offsetHeight]; })()")
+        assert bar[0] <= bar[1] and bar[2] < 45, bar
+
+        # the vehicle list against /api/fleet (read at the same moment, +- a tick of motion)
+        page.wait_for_timeout(300)
+        fleet = srv.get("/api/fleet")
+        cells = {u["id"]: row_cells(page, u["id"]) for u in fleet}
+        assert page.locator("#vehicles tbody tr").count() == len(fleet) + 1  # + the convoy
+        for u in fleet:
+            c = cells[u["id"]]
+            assert c["mode"] == u["mode"]
+            assert c["armed"] == ("air" if u["in_air"] else "armed" if u["armed"] else "disarmed")
+            pct = int(c["fuel-cell"].rstrip("%"))
+            assert abs(pct - round(100 * u["fuel_left"] / u["fuel_capacity"])) <= 1
+            assert abs(float(c["alt"]) - u["altitude_m"]) < 3.0
+            assert abs(float(c["speed"]) - u["speed_m_s"]) < 3.0
+            assert c["link"].startswith("ok ") and float(c["link"].split()[1]) < 2.0
+            assert c["task"] == ("escorting" if u["role"] == "escorting" else c["task"])
+            row = page.locator(f"#vehicles tr[data-uav='{u['id']}']")
+            assert row.evaluate("r => r.scrollHeight <= 22"), "a row wraps"
+        # the fuel bar is scaled to the capacity, not to the UAV that used most
+        widths = page.eval_on_selector_all(
+            "#vehicles .bar > span", "els => els.map(e => parseFloat(e.style.width))")
+        for w, u in zip(widths, fleet, strict=True):
+            assert abs(w - 100 * u["fuel_left"] / u["fuel_capacity"]) < 1.0
+
+        # status: the team against the chapter's minimum, the colour the truth says
+        p = srv.get("/api/protection")
+        status = page.locator("#status")
+        assert f"team {p['team_present']} of {p['team_needed']} needed" in status.inner_text()
+        level = status.get_attribute("data-level")
+        assert level == ("amber" if p["team_present"] < p["team_needed"] else level)
+        assert level in ("green", "red", "amber")
+        assert re.search(r"(\d+ %|–) covered over the last minute|last minute", status.inner_text())
+
+        # "look" is the starting mode: a click selects, it reports nothing
+        assert page.locator("input[name=mode][value=look]").is_checked()
+        known = {t["id"] for t in srv.get("/api/threats")}
+        spot = point_ahead_of_convoy(srv, 120.0, 25.0)
+        click_at(page, srv, spot.x_m, spot.y_m)
+        uav = fleet[0]
+        enu = srv.to_enu(uav["position"]["coordinates"])
+        page.locator("#vehicles tr[data-uav='uav-1']").click()
+        assert page.evaluate("window.gcsState.selected") == "uav-1"
+        assert "selected" in (page.locator("#vehicles tr[data-uav='uav-1']")
+                              .get_attribute("class") or "")
+        click_at(page, srv, enu.x_m, enu.y_m)  # on the map, near uav-1 (it moves a little)
+        assert page.evaluate("window.gcsState.selected") in {u["id"] for u in fleet}
+        assert {t["id"] for t in srv.get("/api/threats")} == known
+
+        # report a threat: a preview pin with a note first, sent only on "Send threat"
+        page.check("input[name=mode][value=threat]")
+        click_at(page, srv, spot.x_m, spot.y_m)
+        page.locator("#pin-form").wait_for(state="visible", timeout=2_000)
+        page.wait_for_timeout(300)
+        assert {t["id"] for t in srv.get("/api/threats")} == known  # nothing sent yet
+        page.screenshot(path=str(shots / "01-preview-pin.png"))
+        page.fill("#pin-note", "vehicle parked at the roadside")
+        page.click("#pin-send")
+        threat = srv.wait_for("the reported threat", lambda: next(
+            (t for t in srv.get("/api/threats") if t["id"] not in known), None), timeout_s=5)
+        assert threat["note"] == "vehicle parked at the roadside"
+        assert page.locator("#pin-form").is_hidden()
+
+        # a threat beyond the detection range waits, and says why
+        d = srv.get("/api/mission")["detection_range_m"]
+        far = point_ahead_of_convoy(srv, d + 200.0, 10.0)
+        click_at(page, srv, far.x_m, far.y_m)
+        page.click("#pin-send")
+        far_t = srv.wait_for("the far threat", lambda: next(
+            (t for t in srv.get("/api/threats")
+             if t["id"] not in known and t["id"] != threat["id"]), None), timeout_s=5)
+        card = page.locator(f".threat[data-threat={far_t['id']}]")
+        card.filter(has_text="beyond the detection range").wait_for(timeout=5_000)
+        assert re.search(rf"beyond the detection range: \d+ m ahead, D = {d:.0f} m",
+                         card.inner_text())
+        page.check("input[name=mode][value=look]")
+
+        # the inspection: the task column shows the dash with its ETA, then the verdict alert
+        tid = threat["id"]
+        page.locator("#vehicles td.task", has_text=f"→ {tid}").first.wait_for(timeout=20_000)
+        assert re.search(rf"→ {tid}, \d+ s", page.locator(
+            "#vehicles td.task", has_text=f"→ {tid}").first.inner_text())
+        page.locator("#decision .sentence", has_text=tid).wait_for(timeout=5_000)
+        sentence = page.locator("#decision .sentence").inner_text()
+        chosen = srv.get(f"/api/threats/{tid}")["assigned_uav_id"]
+        assert sentence.startswith(f"{chosen} → {tid}: lowest"), sentence
+        assert page.locator("#decision th[title^='T_i']").count() == 1
+        assert page.locator("#decision th[title^='P (Lemma']").count() == 1
+        assert page.locator("#decision th[title^='P1']").count() == 1
+        alert(page, f"verdict:{tid}").wait_for(timeout=40_000)
+        assert srv.get(f"/api/threats/{tid}")["awaiting_verdict"] is True
+        card = page.locator(f".threat[data-threat={tid}]")
+        assert "awaiting your verdict" in card.inner_text()
+        page.screenshot(path=str(shots / "02-awaiting-verdict.png"))
+        card.locator("button", has_text="Cleared").click()
+        srv.wait_for("the threat cleared", lambda: srv.get(
+            f"/api/threats/{tid}")["state"] == "cleared", timeout_s=5)
+        # the alert stays (resolved) until acknowledged
+        page.wait_for_function(
+            f"() => document.querySelector(\"#alerts .alert[data-key='verdict:{tid}']\")"
+            ".classList.contains('resolved')", timeout=5_000)
+        alert(page, f"verdict:{tid}").locator("button.ack").click()
+        assert alert(page, f"verdict:{tid}").count() == 0
+
+        # deleting a waypoint and Return all ask first; Cancel changes nothing
+        route = srv.get("/api/convoy/route")["waypoints"]
+        page.locator(f".waypoint[data-index='{len(route) - 1}'] button").click()
+        assert page.locator("#confirm").is_visible()
+        assert "Remove waypoint" in page.locator("#confirm-text").inner_text()
+        page.click("#confirm-cancel")
+        page.click("button[data-command=return-all]")
+        assert page.locator("#confirm").is_visible()
+        page.screenshot(path=str(shots / "03-confirm-return-all.png"))
+        page.click("#confirm-cancel")
+        page.wait_for_timeout(500)
+        assert srv.get("/api/convoy/route")["waypoints"] == route
+        assert srv.get("/api/snapshot")["phase"] == "escorting"
+        first_mission = page.evaluate("window.gcsState.missionId")
+        assert first_mission == srv.get("/api/mission")["mission_id"]
+        page.screenshot(path=str(shots / "04-running.png"))
+
+        # the station stops: the page greys its data and says how old it is
+        stop(srv.process)
+        page.locator("#stale-banner", has_text="no data from the station").wait_for(
+            timeout=6_000)
+        assert "stale" in (page.locator("body").get_attribute("class") or "")
+        assert page.locator("#status").get_attribute("data-level") == "grey"
+        assert "coverage unknown" in page.locator("#status").inner_text()
+        assert page.locator("#link").inner_text().startswith("no data")
+        page.wait_for_timeout(1200)
+        page.screenshot(path=str(shots / "05-stale.png"))
+
+    # a new station on the same port (a new database): the page notices and resets
+    with running_server(tmp_path / "second", speedup=5.0, port=port) as srv2:
+        new_id = srv2.get("/api/mission")["mission_id"]
+        assert new_id != first_mission
+        alert(page, "restart").wait_for(timeout=20_000)
+        page.wait_for_function(LIVE, timeout=10_000)
+        assert page.evaluate("window.gcsState.missionId") == new_id
+        ids = {t["id"] for t in srv2.get("/api/threats")}
+        shown_ids = set(page.eval_on_selector_all(
+            ".threat", "els => els.map(e => e.dataset.threat)"))
+        assert shown_ids <= ids  # none of the old mission's threats
+        # the new station's events are shown although their seq restarted from 1
+        seqs = page.evaluate("window.gcsState.events.map(e => e.seq)")
+        assert seqs and min(seqs) < 50
+        assert page.locator("#stale-banner").is_hidden()
+        page.screenshot(path=str(shots / "06-after-restart.png"))
+    assert not problems, problems
+
+
+def test_team_short_and_a_link_cut_raise_alerts(tmp_path: Path, browser: Any, shots: Path
+                                               ) -> None:
+    """moving.toml with one UAV fewer than Corollary 2.6's minimum and uav-1's link cut by the
+    simulator's ``drop:K`` (a scenario fault): amber team status, a link-lost alert that stays
+    (resolved) after the link is back until it is acknowledged."""
+    sc = load_scenario(SCENARIOS / "moving.toml")
+    text = (SCENARIOS / "moving.toml").read_text()
+    text = text.replace("uav_count = 3", "uav_count = 2").replace(
+        "require_minimum_team = true", "require_minimum_team = false")
+    text += ("\n[[faults]]\nkind = \"link-loss\"\nvehicle = \"uav-1\"\nat_s = 6.0\n"
+             "duration_s = 15.0\n")
+    path = tmp_path / "short.toml"
+    path.write_text(text)
+    assert sc.fleet.uav_count == 3
+    problems: list[str] = []
+    with running_server(tmp_path, speedup=5.0, args=("--scenario", str(path))) as srv:
+        srv.wait_for("the team to form", lambda: srv.get("/api/snapshot")["phase"] == "escorting",
+                     timeout_s=90)
+        page = open_page(browser, srv, problems)
+        p = srv.get("/api/protection")
+        assert (p["team_present"], p["team_needed"]) == (2, 3)
+        status = page.locator("#status")
+        page.wait_for_function("() => document.querySelector('#status').dataset.level === 'amber'"
+                               " || document.querySelector('#status').dataset.level === 'grey'",
+                               timeout=5_000)
+        if status.get_attribute("data-level") == "grey":  # uav-1 may be lost already
+            assert srv.get("/api/snapshot")["phase"] != "escorting" or not all(
+                u["link_ok"] for u in srv.get("/api/fleet"))
+        else:
+            assert "team 2 of 3 needed (moving)" in status.inner_text()
+            assert "1 UAV short" in status.inner_text()
+        alert(page, "team").wait_for(timeout=5_000)
+
+        # the link cut: an alert, the row marked lost with the age of its last message
+        alert(page, "link:uav-1").wait_for(timeout=30_000)
+        assert "link lost" in alert(page, "link:uav-1").inner_text()
+        link = page.locator("#vehicles tr[data-uav='uav-1'] td.link").inner_text()
+        assert link.startswith("LOST"), link
+        assert "lost" in (page.locator("#vehicles tr[data-uav='uav-1']").get_attribute("class")
+                          or "")
+        page.screenshot(path=str(shots / "11-link-lost.png"))
+        # the link comes back: the alert stays, resolved, until acknowledged
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and not all(u["link_ok"] for u in srv.get("/api/fleet")):
+            time.sleep(0.3)
+        assert all(u["link_ok"] for u in srv.get("/api/fleet"))
+        page.wait_for_function(
+            "() => document.querySelector(\"#alerts .alert[data-key='link:uav-1']\")"
+            ".classList.contains('resolved')", timeout=5_000)
+        alert(page, "link:uav-1").locator("button.ack").click()
+        assert alert(page, "link:uav-1").count() == 0
+        assert alert(page, "team").count() == 1  # still below the minimum: stays
+        page.screenshot(path=str(shots / "12-team-short.png"))
+    assert not problems, problems
+
+
+def test_docs_render_every_route_offline(tmp_path: Path, browser: Any, shots: Path) -> None:
+    with running_server(tmp_path, speedup=5.0, env={"GCS_BACKEND": "fast"}) as srv:
+        schema = srv.get("/openapi.json")
+        assert schema["openapi"].startswith("3.1")
+        expected = {(m.upper(), path) for path, ops in schema["paths"].items() for m in ops}
+        page = browser.new_page(viewport={"width": 1400, "height": 900})
+        hosts: set[str] = set()
+        page.on("request", lambda req: hosts.add(req.url.split("/")[2]))
+        page.goto(srv.url + "/docs")
+        page.locator(".opblock").first.wait_for(timeout=15_000)
+        assert page.locator("text=Unable to render").count() == 0
+        shown = {tuple(x) for x in page.eval_on_selector_all(
+            ".opblock", "els => els.map(e => [e.querySelector('.opblock-summary-method')"
+            ".textContent.trim(), e.querySelector('.opblock-summary-path').dataset.path])")}
+        assert shown == expected
+        page.screenshot(path=str(shots / "21-docs.png"))
+    assert hosts == {srv.url.split("/")[2]}  # Swagger UI from the app itself: no CDN
