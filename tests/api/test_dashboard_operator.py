@@ -7,6 +7,7 @@ Screenshots are kept under the test's tmp dir, or under ``$GCS_DASHBOARD_SHOTS``
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import shutil
@@ -30,7 +31,9 @@ from tests.api.server import (
 CHROMIUM = "/usr/bin/chromium"
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
          "--disable-component-update", "--disable-sync", "--no-first-run"]
+SCRIPTS_READY = "() => Boolean(window.gcsState && window.gcsAlerts)"
 LIVE = "() => Boolean(window.gcsState.snapshot && window.gcsState.connected)"
+FAST = {"GCS_BACKEND": "fast"}  # in-process vehicles: the page's logic, at a fraction of the CPU
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 pytestmark = [
     pytest.mark.e2e,
@@ -51,20 +54,50 @@ def shots(tmp_path: Path) -> Iterator[Path]:
             shutil.copy(f, Path(keep) / f.name)
 
 
+pages: list[Any] = []  # the pages of the running test: a screenshot of each when it fails
+
+
 @pytest.fixture
-def browser() -> Iterator[Any]:
+def browser(shots: Path) -> Iterator[Any]:
+    pages.clear()
     with playwright_api.sync_playwright() as pw:
         b = pw.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
         try:
             yield b
+        except BaseException:
+            raise
         finally:
+            for i, page in enumerate(pages):
+                with contextlib.suppress(Exception):
+                    page.screenshot(path=str(shots / f"zz-last-{i}.png"))
             b.close()
+
+
+ROWS_AND_SNAPSHOT = """() => ({
+  uavs: window.gcsState.snapshot.uavs,
+  rows: [...document.querySelectorAll('#vehicles tbody tr[data-uav^=uav]')].map((r) =>
+    Object.fromEntries([...r.children].map((td) => [td.className.split(' ')[0],
+                                                    td.innerText.trim()]))),
+})"""
+
+
+def get(srv: Server, path: str) -> Any:
+    """GET with the retry a 503 asks for (the load shedder under a loaded CI machine)."""
+    for _ in range(20):
+        r = srv.client.get(path, headers=srv.auth)
+        if r.status_code != 503:
+            assert r.status_code == 200, r.text
+            return r.json()
+        time.sleep(0.5)
+    raise AssertionError(f"GET {path}: 503 for 10 s")
 
 
 def open_page(browser: Any, srv: Server, problems: list[str]) -> Any:
     page = browser.new_page(viewport={"width": 1600, "height": 900})
+    pages.append(page)
     page.on("pageerror", lambda exc: problems.append(str(exc)))
     page.goto(srv.url + "/")
+    page.wait_for_function(SCRIPTS_READY, timeout=15_000)
     page.fill("#token", TOKEN)
     page.click("#token-form button")
     page.wait_for_function(LIVE, timeout=15_000)
@@ -90,26 +123,31 @@ def alert(page: Any, key: str) -> Any:
 
 def test_operator_runs_a_mission_from_the_page(tmp_path: Path, browser: Any, shots: Path
                                                ) -> None:
-    """Default fleet at 5x: vehicle list = /api/fleet, the token checked when entered, look as
-    the starting mode, a preview pin with a note, a threat beyond D with its reason, the verdict
-    alert, confirmations; then the station stops (stale) and restarts (the page resets)."""
+    """Default fleet at 5x (fast backend): vehicle list = /api/fleet, the token checked when
+    entered, look as the starting mode, a preview pin with a note, a threat beyond D with its
+    reason, the verdict alert, confirmations; then the station stops (stale data) and another
+    starts on the same port (the page resets)."""
     port = free_port()
     problems: list[str] = []
-    with running_server(tmp_path / "first", speedup=5.0, port=port) as srv:
+    (tmp_path / "first").mkdir()
+    (tmp_path / "second").mkdir()
+    with running_server(tmp_path / "first", speedup=5.0, port=port, env=FAST) as srv:
         srv.wait_for("the convoy to move", lambda: (
-            (s := srv.get("/api/snapshot"))["phase"] == "escorting"
+            (s := get(srv, "/api/snapshot"))["phase"] == "escorting"
             and s["convoy"]["speed_m_s"] > 1.0), timeout_s=90)
         page = browser.new_page(viewport={"width": 1600, "height": 900})
+        pages.append(page)
         page.on("pageerror", lambda exc: problems.append(str(exc)))
         page.goto(srv.url + "/")
+        page.wait_for_function(SCRIPTS_READY, timeout=15_000)
         # the token is checked when it is entered: a wrong one is refused and not kept
         page.fill("#token", "wrong-token-000000000000")
         page.click("#token-form button")
-        page.locator("#token-state", has_text="token rejected").wait_for(timeout=5_000)
+        page.locator("#token-state", has_text="token rejected").wait_for(timeout=15_000)
         assert page.evaluate("sessionStorage.getItem('gcs-token')") is None
         page.fill("#token", TOKEN)
         page.click("#token-form button")
-        page.locator("#token-state", has_text="token accepted").wait_for(timeout=5_000)
+        page.locator("#token-state", has_text="token accepted").wait_for(timeout=15_000)
         page.wait_for_function(LIVE, timeout=15_000)
         assert not page.locator("#errors .error", has_text="503").count()  # no start-up toast
 
@@ -118,74 +156,85 @@ def test_operator_runs_a_mission_from_the_page(tmp_path: Path, browser: Any, sho
                             " return [b.scrollWidth, b.clientWidth, b.offsetHeight]; })()")
         assert bar[0] <= bar[1] and bar[2] < 45, bar
 
-        # the vehicle list against /api/fleet (read at the same moment, +- a tick of motion)
+        # the vehicle list: each row against the snapshot it was drawn from (read in one go),
+        # and that against /api/fleet (the same source: slow values equal, motion within bounds)
         page.wait_for_timeout(300)
-        fleet = srv.get("/api/fleet")
-        cells = {u["id"]: row_cells(page, u["id"]) for u in fleet}
-        assert page.locator("#vehicles tbody tr").count() == len(fleet) + 1  # + the convoy
-        for u in fleet:
-            c = cells[u["id"]]
-            assert c["mode"] == u["mode"]
+        seen = page.evaluate(ROWS_AND_SNAPSHOT)
+        fleet = get(srv, "/api/fleet")
+        assert page.locator("#vehicles tbody tr").count() == len(fleet) + 1, problems  # + convoy
+        assert [u["id"] for u in seen["uavs"]] == [u["id"] for u in fleet]
+        for u, drawn, c in zip(fleet, seen["uavs"], seen["rows"], strict=True):
+            assert c["id"].endswith(u["id"])
+            assert c["mode"] == drawn["mode"] == u["mode"]
             assert c["armed"] == ("air" if u["in_air"] else "armed" if u["armed"] else "disarmed")
             pct = int(c["fuel-cell"].rstrip("%"))
-            assert abs(pct - round(100 * u["fuel_left"] / u["fuel_capacity"])) <= 1
-            assert abs(float(c["alt"]) - u["altitude_m"]) < 3.0
-            assert abs(float(c["speed"]) - u["speed_m_s"]) < 3.0
-            assert c["link"].startswith("ok ") and float(c["link"].split()[1]) < 2.0
-            assert c["task"] == ("escorting" if u["role"] == "escorting" else c["task"])
+            assert pct == round(100 * drawn["fuel_left"] / drawn["fuel_capacity"])
+            assert abs(pct - 100 * u["fuel_left"] / u["fuel_capacity"]) <= 1.5
+            assert c["alt"] == f"{drawn['altitude_m']:.1f}"
+            assert abs(drawn["altitude_m"] - u["altitude_m"]) < 5.0
+            assert c["speed"] == f"{drawn['speed_m_s']:.1f}"
+            assert c["link"] == f"ok {drawn['telemetry_age_s']:.1f} s" and u["link_ok"]
+            assert c["task"] == ("escorting" if drawn["role"] == "escorting" else c["task"])
             row = page.locator(f"#vehicles tr[data-uav='{u['id']}']")
-            assert row.evaluate("r => r.scrollHeight <= 22"), "a row wraps"
+            assert row.evaluate("r => r.offsetHeight <= 24"), "a row wraps"
         # the fuel bar is scaled to the capacity, not to the UAV that used most
         widths = page.eval_on_selector_all(
-            "#vehicles .bar > span", "els => els.map(e => parseFloat(e.style.width))")
+            "#vehicles tr[data-uav^=uav] .bar > span",
+            "els => els.map(e => parseFloat(e.style.width))")
         for w, u in zip(widths, fleet, strict=True):
-            assert abs(w - 100 * u["fuel_left"] / u["fuel_capacity"]) < 1.0
+            assert abs(w - 100 * u["fuel_left"] / u["fuel_capacity"]) < 1.5
 
         # status: the team against the chapter's minimum, the colour the truth says
-        p = srv.get("/api/protection")
+        p = get(srv, "/api/protection")
         status = page.locator("#status")
         assert f"team {p['team_present']} of {p['team_needed']} needed" in status.inner_text()
         level = status.get_attribute("data-level")
-        assert level == ("amber" if p["team_present"] < p["team_needed"] else level)
         assert level in ("green", "red", "amber")
+        if p["team_present"] < p["team_needed"] and level != "red":
+            assert level == "amber"
         assert re.search(r"(\d+ %|–) covered over the last minute|last minute", status.inner_text())
 
         # "look" is the starting mode: a click selects, it reports nothing
         assert page.locator("input[name=mode][value=look]").is_checked()
-        known = {t["id"] for t in srv.get("/api/threats")}
-        spot = point_ahead_of_convoy(srv, 120.0, 25.0)
+        known = {t["id"] for t in get(srv, "/api/threats")}
+        spot = point_ahead_of_convoy(srv, 200.0, 30.0)  # within D: a dash of ~20 s
         click_at(page, srv, spot.x_m, spot.y_m)
-        uav = fleet[0]
-        enu = srv.to_enu(uav["position"]["coordinates"])
         page.locator("#vehicles tr[data-uav='uav-1']").click()
         assert page.evaluate("window.gcsState.selected") == "uav-1"
         assert "selected" in (page.locator("#vehicles tr[data-uav='uav-1']")
                               .get_attribute("class") or "")
-        click_at(page, srv, enu.x_m, enu.y_m)  # on the map, near uav-1 (it moves a little)
-        assert page.evaluate("window.gcsState.selected") in {u["id"] for u in fleet}
-        assert {t["id"] for t in srv.get("/api/threats")} == known
+        click_at(page, srv, spot.x_m, spot.y_m)  # on nothing: the selection is cleared
+        assert page.evaluate("window.gcsState.selected") is None
+        xy = page.evaluate("(() => { const u = window.gcsState.snapshot.uavs[1];"
+                           " return window.gcsMap.pt(u.position.coordinates); })()")
+        box = page.locator("#map").bounding_box()
+        page.mouse.click(box["x"] + xy["x"], box["y"] + xy["y"])  # on uav-2 (as drawn now)
+        assert page.evaluate("window.gcsState.selected") == fleet[1]["id"]
+        assert "selected" in (page.locator(f"#vehicles tr[data-uav='{fleet[1]['id']}']")
+                              .get_attribute("class") or "")
+        assert {t["id"] for t in get(srv, "/api/threats")} == known
 
         # report a threat: a preview pin with a note first, sent only on "Send threat"
         page.check("input[name=mode][value=threat]")
         click_at(page, srv, spot.x_m, spot.y_m)
         page.locator("#pin-form").wait_for(state="visible", timeout=2_000)
         page.wait_for_timeout(300)
-        assert {t["id"] for t in srv.get("/api/threats")} == known  # nothing sent yet
+        assert {t["id"] for t in get(srv, "/api/threats")} == known  # nothing sent yet
         page.screenshot(path=str(shots / "01-preview-pin.png"))
         page.fill("#pin-note", "vehicle parked at the roadside")
         page.click("#pin-send")
         threat = srv.wait_for("the reported threat", lambda: next(
-            (t for t in srv.get("/api/threats") if t["id"] not in known), None), timeout_s=5)
+            (t for t in get(srv, "/api/threats") if t["id"] not in known), None), timeout_s=5)
         assert threat["note"] == "vehicle parked at the roadside"
         assert page.locator("#pin-form").is_hidden()
 
         # a threat beyond the detection range waits, and says why
-        d = srv.get("/api/mission")["detection_range_m"]
+        d = get(srv, "/api/mission")["detection_range_m"]
         far = point_ahead_of_convoy(srv, d + 200.0, 10.0)
         click_at(page, srv, far.x_m, far.y_m)
         page.click("#pin-send")
         far_t = srv.wait_for("the far threat", lambda: next(
-            (t for t in srv.get("/api/threats")
+            (t for t in get(srv, "/api/threats")
              if t["id"] not in known and t["id"] != threat["id"]), None), timeout_s=5)
         card = page.locator(f".threat[data-threat={far_t['id']}]")
         card.filter(has_text="beyond the detection range").wait_for(timeout=5_000)
@@ -200,18 +249,18 @@ def test_operator_runs_a_mission_from_the_page(tmp_path: Path, browser: Any, sho
             "#vehicles td.task", has_text=f"→ {tid}").first.inner_text())
         page.locator("#decision .sentence", has_text=tid).wait_for(timeout=5_000)
         sentence = page.locator("#decision .sentence").inner_text()
-        chosen = srv.get(f"/api/threats/{tid}")["assigned_uav_id"]
+        chosen = get(srv, f"/api/threats/{tid}")["assigned_uav_id"]
         assert sentence.startswith(f"{chosen} → {tid}: lowest"), sentence
         assert page.locator("#decision th[title^='T_i']").count() == 1
         assert page.locator("#decision th[title^='P (Lemma']").count() == 1
         assert page.locator("#decision th[title^='P1']").count() == 1
         alert(page, f"verdict:{tid}").wait_for(timeout=40_000)
-        assert srv.get(f"/api/threats/{tid}")["awaiting_verdict"] is True
+        assert get(srv, f"/api/threats/{tid}")["awaiting_verdict"] is True
         card = page.locator(f".threat[data-threat={tid}]")
         assert "awaiting your verdict" in card.inner_text()
         page.screenshot(path=str(shots / "02-awaiting-verdict.png"))
         card.locator("button", has_text="Cleared").click()
-        srv.wait_for("the threat cleared", lambda: srv.get(
+        srv.wait_for("the threat cleared", lambda: get(srv,
             f"/api/threats/{tid}")["state"] == "cleared", timeout_s=5)
         # the alert stays (resolved) until acknowledged
         page.wait_for_function(
@@ -221,7 +270,7 @@ def test_operator_runs_a_mission_from_the_page(tmp_path: Path, browser: Any, sho
         assert alert(page, f"verdict:{tid}").count() == 0
 
         # deleting a waypoint and Return all ask first; Cancel changes nothing
-        route = srv.get("/api/convoy/route")["waypoints"]
+        route = get(srv, "/api/convoy/route")["waypoints"]
         page.locator(f".waypoint[data-index='{len(route) - 1}'] button").click()
         assert page.locator("#confirm").is_visible()
         assert "Remove waypoint" in page.locator("#confirm-text").inner_text()
@@ -231,10 +280,10 @@ def test_operator_runs_a_mission_from_the_page(tmp_path: Path, browser: Any, sho
         page.screenshot(path=str(shots / "03-confirm-return-all.png"))
         page.click("#confirm-cancel")
         page.wait_for_timeout(500)
-        assert srv.get("/api/convoy/route")["waypoints"] == route
-        assert srv.get("/api/snapshot")["phase"] == "escorting"
+        assert get(srv, "/api/convoy/route")["waypoints"] == route
+        assert get(srv, "/api/snapshot")["phase"] == "escorting"
         first_mission = page.evaluate("window.gcsState.missionId")
-        assert first_mission == srv.get("/api/mission")["mission_id"]
+        assert first_mission == get(srv, "/api/mission")["mission_id"]
         page.screenshot(path=str(shots / "04-running.png"))
 
         # the station stops: the page greys its data and says how old it is
@@ -249,19 +298,22 @@ def test_operator_runs_a_mission_from_the_page(tmp_path: Path, browser: Any, sho
         page.screenshot(path=str(shots / "05-stale.png"))
 
     # a new station on the same port (a new database): the page notices and resets
-    with running_server(tmp_path / "second", speedup=5.0, port=port) as srv2:
-        new_id = srv2.get("/api/mission")["mission_id"]
+    with running_server(tmp_path / "second", speedup=5.0, port=port, env=FAST) as srv2:
+        new_id = get(srv2, "/api/mission")["mission_id"]
         assert new_id != first_mission
         alert(page, "restart").wait_for(timeout=20_000)
         page.wait_for_function(LIVE, timeout=10_000)
         assert page.evaluate("window.gcsState.missionId") == new_id
-        ids = {t["id"] for t in srv2.get("/api/threats")}
+        ids = {t["id"] for t in get(srv2, "/api/threats")}
         shown_ids = set(page.eval_on_selector_all(
             ".threat", "els => els.map(e => e.dataset.threat)"))
         assert shown_ids <= ids  # none of the old mission's threats
         # the new station's events are shown although their seq restarted from 1
+        page.wait_for_function("() => window.gcsState.events.length > 0 && !window.gcsState"
+                               ".resetting", timeout=10_000)
         seqs = page.evaluate("window.gcsState.events.map(e => e.seq)")
-        assert seqs and min(seqs) < 50
+        assert min(seqs) == 1 and seqs == sorted(set(seqs)), seqs  # its whole history, in order
+        assert page.locator("#events li").count() == len(seqs)
         assert page.locator("#stale-banner").is_hidden()
         page.screenshot(path=str(shots / "06-after-restart.png"))
     assert not problems, problems
@@ -283,18 +335,18 @@ def test_team_short_and_a_link_cut_raise_alerts(tmp_path: Path, browser: Any, sh
     assert sc.fleet.uav_count == 3
     problems: list[str] = []
     with running_server(tmp_path, speedup=5.0, args=("--scenario", str(path))) as srv:
-        srv.wait_for("the team to form", lambda: srv.get("/api/snapshot")["phase"] == "escorting",
+        srv.wait_for("the team to form", lambda: get(srv, "/api/snapshot")["phase"] == "escorting",
                      timeout_s=90)
         page = open_page(browser, srv, problems)
-        p = srv.get("/api/protection")
+        p = get(srv, "/api/protection")
         assert (p["team_present"], p["team_needed"]) == (2, 3)
         status = page.locator("#status")
         page.wait_for_function("() => document.querySelector('#status').dataset.level === 'amber'"
                                " || document.querySelector('#status').dataset.level === 'grey'",
                                timeout=5_000)
         if status.get_attribute("data-level") == "grey":  # uav-1 may be lost already
-            assert srv.get("/api/snapshot")["phase"] != "escorting" or not all(
-                u["link_ok"] for u in srv.get("/api/fleet"))
+            assert get(srv, "/api/snapshot")["phase"] != "escorting" or not all(
+                u["link_ok"] for u in get(srv, "/api/fleet"))
         else:
             assert "team 2 of 3 needed (moving)" in status.inner_text()
             assert "1 UAV short" in status.inner_text()
@@ -310,9 +362,9 @@ def test_team_short_and_a_link_cut_raise_alerts(tmp_path: Path, browser: Any, sh
         page.screenshot(path=str(shots / "11-link-lost.png"))
         # the link comes back: the alert stays, resolved, until acknowledged
         deadline = time.monotonic() + 30
-        while time.monotonic() < deadline and not all(u["link_ok"] for u in srv.get("/api/fleet")):
+        while time.monotonic() < deadline and not all(u["link_ok"] for u in get(srv, "/api/fleet")):
             time.sleep(0.3)
-        assert all(u["link_ok"] for u in srv.get("/api/fleet"))
+        assert all(u["link_ok"] for u in get(srv, "/api/fleet"))
         page.wait_for_function(
             "() => document.querySelector(\"#alerts .alert[data-key='link:uav-1']\")"
             ".classList.contains('resolved')", timeout=5_000)
@@ -324,8 +376,8 @@ def test_team_short_and_a_link_cut_raise_alerts(tmp_path: Path, browser: Any, sh
 
 
 def test_docs_render_every_route_offline(tmp_path: Path, browser: Any, shots: Path) -> None:
-    with running_server(tmp_path, speedup=5.0, env={"GCS_BACKEND": "fast"}) as srv:
-        schema = srv.get("/openapi.json")
+    with running_server(tmp_path, speedup=5.0, env=FAST) as srv:
+        schema = get(srv, "/openapi.json")
         assert schema["openapi"].startswith("3.1")
         expected = {(m.upper(), path) for path, ops in schema["paths"].items() for m in ops}
         page = browser.new_page(viewport={"width": 1400, "height": 900})

@@ -7,6 +7,7 @@ const STALE_AFTER_S = 2.0;  // no snapshot for this long: the data on screen is 
 const state = {
   mission: null, snapshot: null, events: [], ws: null, connected: false, missionId: null,
   lastSnapWall: 0, staleS: null, selected: null, pin: null, started: false,
+  loadingEvents: false, heldEvents: [],
 };
 window.gcsState = state;
 const map = new GcsMap($("#map"));
@@ -24,9 +25,16 @@ function showTokenState(text, cls) {
   $("#token-state").textContent = text || (token() ? "token set" : "no token");
   $("#token-state").className = cls || (token() ? "" : "muted");
 }
+// true: accepted, false: refused, null: not known (the station does not answer)
 async function checkToken(value) {
-  const resp = await fetch("/api/token", { headers: { Authorization: `Bearer ${value}` } });
-  return resp.status === 204 ? true : resp.status === 401 ? false : null;
+  for (let attempt = 0; attempt < 10; attempt++) {
+    const resp = await fetch("/api/token", { headers: { Authorization: `Bearer ${value}` } });
+    if (resp.status === 204) return true;
+    if (resp.status === 401) return false;
+    if (resp.status !== 503) return null;
+    await new Promise((r) => setTimeout(r, 1000));  // busy or starting: it asks for a retry
+  }
+  return null;
 }
 $("#token-form").addEventListener("submit", async (e) => {
   e.preventDefault();
@@ -34,6 +42,8 @@ $("#token-form").addEventListener("submit", async (e) => {
   $("#token").value = "";
   if (!value) { sessionStorage.removeItem("gcs-token"); showTokenState(); return; }
   let ok = null;
+  tokenShown = true;
+  showTokenState("checking the token…", "muted");
   try { ok = await checkToken(value); } catch (err) { ok = null; }
   if (ok === false) {
     showTokenState("token rejected", "bad-text");
@@ -41,7 +51,7 @@ $("#token-form").addEventListener("submit", async (e) => {
     return;
   }
   sessionStorage.setItem("gcs-token", value);
-  showTokenState(ok ? "token accepted" : "token set (not checked: station not answering)", ok ? "ok-text" : "warn-text");
+  showTokenState(ok ? "token accepted" : "token set (unchecked)", ok ? "ok-text" : "warn-text");
   if (state.started) connect(); else start();
 });
 
@@ -135,6 +145,7 @@ async function resetForNewMission(newId) {
   state.resetting = true;
   const oldId = state.missionId;
   state.snapshot = null; state.events = []; state.pin = null; state.selected = null;
+  state.loadingEvents = true; state.heldEvents = [];  // the new station's events wait for its history
   shown = {};
   $("#events").replaceChildren();
   $("#threats").replaceChildren("none"); $("#threats").className = "muted";
@@ -152,6 +163,7 @@ async function resetForNewMission(newId) {
   map.refit();
   state.missionId = state.mission.mission_id || newId;
   alerts.raise("restart", "info", `the station restarted (mission ${oldId} → ${state.missionId}): the page was reset to the new mission`, state.mission.time_s);
+  const history = loadEvents();
   if (token()) {
     const ok = await checkToken(token()).catch(() => null);
     if (ok === false) {
@@ -159,16 +171,22 @@ async function resetForNewMission(newId) {
       showTokenState("token rejected by the restarted station: enter the new one", "bad-text");
     }
   }
-  await loadEvents();
+  await history;
   state.resetting = false;
 }
 
+// The recent history, then the events the stream brought meanwhile (in seq order, once each).
 async function loadEvents() {
   const since = Math.max(0, state.mission.time_s - 600);
+  state.loadingEvents = true;
+  let evs = [];
   try {
-    const evs = await api("GET", `/api/events?since_s=${since}&limit=1000`, undefined, { quiet: true });
-    evs.slice(-100).forEach(addEvent);
+    evs = await api("GET", `/api/events?since_s=${since}&limit=1000`, undefined, { quiet: true });
   } catch (err) { /* the stream brings the next ones */ }
+  state.loadingEvents = false;
+  const all = [...evs.slice(-100), ...state.heldEvents].sort((a, b) => a.seq - b.seq);
+  state.heldEvents = [];
+  all.forEach(addEvent);
 }
 
 const EVENT_LEVEL = {
@@ -177,6 +195,7 @@ const EVENT_LEVEL = {
   takeover: "bad-text", "link-restored": "ok-text", released: "ok-text",
 };
 function addEvent(ev) {
+  if (state.loadingEvents) { state.heldEvents.push(ev); return; }  // after the page of history
   if (state.events.length && ev.seq <= state.events[state.events.length - 1].seq) return;
   state.events.push(ev);
   if (state.events.length > 200) state.events.shift();
@@ -234,7 +253,7 @@ function renderPanel() {
   if (!s) return;
   const P = GcsPanel;
   $("#phase").textContent = s.phase;
-  $("#clock").textContent = `t = ${s.time_s.toFixed(1)} s · threat re-plans ${s.replans}`;
+  $("#clock").textContent = `t = ${s.time_s.toFixed(0)} s · re-plans ${s.replans}`;
   const cv = s.convoy, left = Math.max(0, cv.route_length_m - cv.progress_m);
   const pct = cv.route_length_m > 0 ? Math.round((100 * cv.progress_m) / cv.route_length_m) : 0;
   $("#convoy-line").textContent = `convoy ${cv.speed_m_s.toFixed(1)} m/s · ${pct} % · ETA ${cv.arrived ? "arrived" : P.duration(left / Math.max(cv.cruise_speed_m_s, 0.1))}`;
@@ -313,8 +332,9 @@ function frame() {
   requestAnimationFrame(frame);
 }
 
+let tokenShown = false;
 async function start() {
-  showTokenState();
+  if (!tokenShown) { showTokenState(); tokenShown = true; }
   applyStale();
   try {
     state.mission = await api("GET", "/api/mission", undefined, { quiet: true });
@@ -326,8 +346,8 @@ async function start() {
   state.started = true;
   state.missionId = state.mission.mission_id || null;
   map.setMission(state.mission);
-  loadEvents();
   connect();
+  loadEvents();  // holds the stream's events until the history is in
   requestAnimationFrame(frame);
 }
 start();

@@ -33,9 +33,10 @@ function statusOf(s, staleS) {
   const team = `team ${p.team_present} of ${p.team_needed} needed (${p.mode})`;
   const now = p.covered_now ? "covered now" : "NOT covered now";
   const short = p.team_present < p.team_needed;
+  // red: not covered now; amber: below the minimum team or gaps in the last minute; green: none
   let cls = "green";
-  if (short) cls = "amber";
-  else if (!p.covered_now || (frac !== null && frac !== undefined && frac < 0.95)) cls = "red";
+  if (!p.covered_now) cls = "red";
+  else if (short || (frac !== null && frac !== undefined && frac < 0.95)) cls = "amber";
   const note = short ? ` · ${p.team_needed - p.team_present} UAV short of the chapter's minimum: gaps expected` : "";
   return { cls, text: `${now} · ${minute} · ${team}${note}` };
 }
@@ -50,28 +51,14 @@ function renderStatus(s, staleS) {
 
 // ---- the vehicle list (QGC style): one row per UAV, one for the convoy ---------------------
 const KIND_ICON = { plane: "✈", copter: "✚", rover: "▣" };
-function fuelCell(u) {
-  const cap = u.fuel_capacity || 1e-12;
-  const leftFrac = Math.max(0, Math.min(1, u.fuel_left / cap));
-  const reserveFrac = u.fuel_reserve !== undefined && u.fuel_reserve !== null ? u.fuel_reserve / cap : 0.1;
-  const fill = el("span", { class: leftFrac <= reserveFrac ? "reserve" : leftFrac <= reserveFrac + 0.15 ? "low" : "" });
-  fill.style.width = `${(100 * leftFrac).toFixed(1)}%`;  // CSSOM: CSP-safe
-  const mark = el("i", {});
-  mark.style.left = `${(100 * reserveFrac).toFixed(1)}%`;
-  const batt = u.battery_remaining_frac === null || u.battery_remaining_frac === undefined
-    ? "" : ` · batt ${Math.round(100 * u.battery_remaining_frac)} %`;
-  return el("span", {
-    class: "fuel", "data-fuel-left": u.fuel_left,
-    title: `${grams(u.fuel_left, 2)} left of ${grams(u.fuel_capacity, 1)} (used ${grams(u.fuel_used, 2)}; returns to launch at ${grams(u.fuel_reserve || 0, 1)} left)${batt}`,
-  }, el("span", { class: "bar" }, fill, mark), `${Math.round(100 * leftFrac)}%`);
-}
-function linkCell(u, staleS) {
-  const age = u.telemetry_age_s;
-  const extra = staleS !== null ? staleS : 0;
-  const ageText = age === null || age === undefined ? "–" : `${(age + extra).toFixed(age + extra < 10 ? 1 : 0)} s`;
-  if (!u.link_ok) return el("span", { class: "bad-text" }, `LOST ${ageText}`);
-  return el("span", { class: age > 1.5 || staleS !== null ? "warn-text" : "ok-text" }, `ok ${ageText}`);
-}
+// Rows are built once per vehicle and updated in place: a row under the mouse stays the same
+// element, so a click on it always lands (a list re-built at 10 Hz loses clicks).
+const CELLS = ["id", "mode", "armed", "fuel-cell", "alt", "speed", "link", "task"];
+let rowCache = { key: "", rows: new Map() };
+
+function setText(node, text) { if (node.textContent !== text) node.textContent = text; }
+function setAttr(node, name, value) { if (node.getAttribute(name) !== value) node.setAttribute(name, value); }
+
 // the task column: where the UAV goes and when it gets there ("→ T1, 23 s")
 function taskText(u) {
   if (u.taken_over) return "TAKEN OVER (pilot / failsafe)";
@@ -82,38 +69,80 @@ function taskText(u) {
   return u.task || u.role;
 }
 
-function renderVehicles(s, staleS, selected, onSelect) {
-  const body = document.querySelector("#vehicles tbody");
-  const rows = s.uavs.map((u) => {
-    const armed = u.armed === null || u.armed === undefined ? "–" : u.armed ? (u.in_air ? "air" : "armed") : "disarmed";
-    const tr = el("tr", {
-      "data-uav": u.id, class: [u.id === selected ? "selected" : "", u.link_ok ? "" : "lost"].join(" ").trim(),
-      title: `${u.id} (${u.kind}) · layer ${u.altitude_layer_m} m · heading ${Math.round(u.heading_deg)}°`,
-    },
-    el("td", { class: "id" }, el("span", { class: "kind", title: u.kind }, KIND_ICON[u.kind] || "?"),
-      el("span", { class: `dot role-${u.link_ok ? u.role : "lost"}`, title: u.role }), u.id),
-    el("td", { class: "mode" }, u.mode),
-    el("td", { class: "armed" }, armed),
-    el("td", { class: "fuel-cell" }, fuelCell(u)),
-    el("td", { class: "alt" }, u.altitude_m.toFixed(1)),
-    el("td", { class: "speed" }, u.speed_m_s.toFixed(1)),
-    el("td", { class: "link" }, linkCell(u, staleS)),
-    el("td", { class: "task", title: `${u.role}: ${u.task || ""}` }, taskText(u)));
-    tr.addEventListener("click", () => onSelect(u.id));
-    return tr;
-  });
-  const cv = s.convoy;
+function newRow(id, onSelect) {
+  const tr = el("tr", { "data-uav": id }, ...CELLS.map((c) => el("td", { class: c })));
+  const idCell = tr.querySelector("td.id");
+  idCell.append(el("span", { class: "kind" }), el("span", { class: "dot" }), el("span", { class: "name" }, id));
+  const fill = el("span", {}), mark = el("i", {});
+  tr.querySelector("td.fuel-cell").append(el("span", { class: "fuel" }, el("span", { class: "bar" }, fill, mark), el("span", { class: "pct" })));
+  tr.addEventListener("click", () => onSelect(id));
+  return tr;
+}
+
+function updateUavRow(tr, u, staleS, selected) {
+  const q = (sel) => tr.querySelector(sel);
+  setAttr(tr, "class", [u.id === selected ? "selected" : "", u.link_ok ? "" : "lost"].join(" ").trim());
+  setAttr(tr, "title", `${u.id} (${u.kind}) · ${u.role} · layer ${u.altitude_layer_m} m`);
+  setText(q(".kind"), KIND_ICON[u.kind] || "?"); setAttr(q(".kind"), "title", u.kind);
+  setAttr(q(".dot"), "class", `dot role-${u.link_ok ? u.role : "lost"}`);
+  setText(q("td.mode"), u.mode);
+  setText(q("td.armed"), u.armed === null || u.armed === undefined ? "–" : u.armed ? (u.in_air ? "air" : "armed") : "disarmed");
+  // fuel left against the capacity, with the reserve marked
+  const cap = u.fuel_capacity || 1e-12;
+  const leftFrac = Math.max(0, Math.min(1, u.fuel_left / cap));
+  const reserveFrac = u.fuel_reserve !== undefined && u.fuel_reserve !== null ? u.fuel_reserve / cap : 0.1;
+  const fill = q(".bar > span"), mark = q(".bar > i");
+  setAttr(fill, "class", leftFrac <= reserveFrac ? "reserve" : leftFrac <= reserveFrac + 0.15 ? "low" : "");
+  const width = `${(100 * leftFrac).toFixed(1)}%`;
+  if (fill.style.width !== width) fill.style.width = width;  // CSSOM: CSP-safe
+  mark.style.left = `${(100 * reserveFrac).toFixed(1)}%`;
+  setText(q(".pct"), `${Math.round(100 * leftFrac)}%`);
+  const batt = u.battery_remaining_frac === null || u.battery_remaining_frac === undefined
+    ? "" : ` · battery ${Math.round(100 * u.battery_remaining_frac)} %`;
+  setAttr(q(".fuel"), "title", `${grams(u.fuel_left, 2)} left of ${grams(u.fuel_capacity, 1)} (used ${grams(u.fuel_used, 2)}; returns to launch at ${grams(u.fuel_reserve || 0, 1)} left)${batt}`);
+  setText(q("td.alt"), u.altitude_m.toFixed(1));
+  setText(q("td.speed"), u.speed_m_s.toFixed(1));
+  // the link and the age of its last message (counting on while the stream is stale)
+  const age = u.telemetry_age_s === null || u.telemetry_age_s === undefined ? null : u.telemetry_age_s + (staleS || 0);
+  const ageText = age === null ? "–" : `${age.toFixed(age < 10 ? 1 : 0)} s`;
+  const link = q("td.link");
+  setText(link, u.link_ok ? `ok ${ageText}` : `LOST ${ageText}`);
+  setAttr(link, "class", `link ${!u.link_ok ? "bad-text" : age > 1.5 || staleS !== null ? "warn-text" : "ok-text"}`);
+  const task = q("td.task");
+  setText(task, taskText(u));
+  setAttr(task, "title", `${u.role}: ${u.task || ""}`);
+}
+
+function updateConvoyRow(tr, cv, staleS, selected) {
+  const q = (sel) => tr.querySelector(sel);
+  setAttr(tr, "class", `rover${selected === "convoy" ? " selected" : ""}`);
+  setText(q(".kind"), KIND_ICON.rover);
+  setText(q(".name"), cv.rover_ids.join(", "));
   const left = Math.max(0, cv.route_length_m - cv.progress_m);
   const pct = cv.route_length_m > 0 ? Math.round((100 * cv.progress_m) / cv.route_length_m) : 0;
   const what = cv.arrived ? "arrived" : cv.holding ? "holding" : `${pct} % · ${Math.round(left)} m left, ETA ${duration(left / Math.max(cv.cruise_speed_m_s, 0.1))}`;
-  const rover = el("tr", { "data-uav": "convoy", class: `rover ${selected === "convoy" ? "selected" : ""}` },
-    el("td", {}, el("span", { class: "kind", title: "rover" }, KIND_ICON.rover), el("span", { class: "dot" }), cv.rover_ids.join(", ")),
-    el("td", {}, cv.holding ? "HOLD" : cv.arrived ? "–" : "AUTO"), el("td", {}, "–"), el("td", {}, "–"),
-    el("td", {}, "0"), el("td", { class: "speed" }, cv.speed_m_s.toFixed(1)), el("td", {}, staleS !== null ? "stale" : "–"),
-    el("td", { title: what }, what));
-  rover.addEventListener("click", () => onSelect("convoy"));
-  rows.push(rover);
-  body.replaceChildren(...rows);
+  setText(q("td.mode"), cv.holding ? "HOLD" : cv.arrived ? "–" : "AUTO");
+  setText(q("td.armed"), "–");
+  q(".bar").style.visibility = "hidden";
+  setText(q(".pct"), "");
+  setText(q("td.alt"), "0");
+  setText(q("td.speed"), cv.speed_m_s.toFixed(1));
+  setText(q("td.link"), staleS !== null ? "stale" : "–");
+  setText(q("td.task"), what);
+  setAttr(q("td.task"), "title", `convoy: ${what}`);
+}
+
+function renderVehicles(s, staleS, selected, onSelect) {
+  const body = document.querySelector("#vehicles tbody");
+  const key = JSON.stringify([s.mission_id, s.uavs.map((u) => u.id)]);
+  if (rowCache.key !== key || body.children.length !== s.uavs.length + 1) {
+    rowCache = { key, rows: new Map() };
+    for (const u of s.uavs) rowCache.rows.set(u.id, newRow(u.id, onSelect));
+    rowCache.rows.set("convoy", newRow("convoy", onSelect));
+    body.replaceChildren(...rowCache.rows.values());
+  }
+  for (const u of s.uavs) updateUavRow(rowCache.rows.get(u.id), u, staleS, selected);
+  updateConvoyRow(rowCache.rows.get("convoy"), s.convoy, staleS, selected);
 }
 
 // ---- threats in the operator's words, with the reason a threat waits -----------------------
