@@ -244,7 +244,7 @@ def test_reads_need_the_token_when_configured(tmp_path: Path) -> None:
 def test_the_openapi_docs_page_is_served_from_this_machine(server: Server) -> None:
     page = server.client.get("/docs")
     assert page.status_code == 200 and "swagger-ui-bundle.js" in page.text
-    assert "cdn." not in page.text  # Swagger UI comes from the swagger-ui-bundle package
+    assert "cdn." not in page.text  # Swagger UI is vendored in gcs/api/static/swagger-ui
     for asset in ("/docs-assets/swagger-ui-bundle.js", "/docs-assets/swagger-ui.css"):
         got = server.client.get(asset)
         assert got.status_code == 200 and len(got.content) > 10_000, asset

@@ -81,6 +81,15 @@ ROWS_AND_SNAPSHOT = """() => ({
 })"""
 
 
+LONELIEST_UAV = """() => {
+  const pts = window.gcsState.snapshot.uavs.map((u) => ({id: u.id,
+    ...window.gcsMap.pt(u.position.coordinates)}));
+  const gap = (p) => Math.min(...pts.filter((q) => q !== p).map((q) =>
+    Math.hypot(q.x - p.x, q.y - p.y)), 1e9);
+  return pts.reduce((a, b) => (gap(b) > gap(a) ? b : a));
+}"""
+
+
 def get(srv: Server, path: str) -> Any:
     """GET with the retry a 503 asks for (the load shedder under a loaded CI machine)."""
     for _ in range(20):
@@ -205,12 +214,12 @@ def test_operator_runs_a_mission_from_the_page(tmp_path: Path, browser: Any, sho
                               .get_attribute("class") or "")
         click_at(page, srv, spot.x_m, spot.y_m)  # on nothing: the selection is cleared
         assert page.evaluate("window.gcsState.selected") is None
-        xy = page.evaluate("(() => { const u = window.gcsState.snapshot.uavs[1];"
-                           " return window.gcsMap.pt(u.position.coordinates); })()")
+        # on the map: the UAV drawn farthest from the others, clicked where it is drawn now
+        target = page.evaluate(LONELIEST_UAV)
         box = page.locator("#map").bounding_box()
-        page.mouse.click(box["x"] + xy["x"], box["y"] + xy["y"])  # on uav-2 (as drawn now)
-        assert page.evaluate("window.gcsState.selected") == fleet[1]["id"]
-        assert "selected" in (page.locator(f"#vehicles tr[data-uav='{fleet[1]['id']}']")
+        page.mouse.click(box["x"] + target["x"], box["y"] + target["y"])
+        assert page.evaluate("window.gcsState.selected") == target["id"], target
+        assert "selected" in (page.locator(f"#vehicles tr[data-uav='{target['id']}']")
                               .get_attribute("class") or "")
         assert {t["id"] for t in get(srv, "/api/threats")} == known
 
@@ -328,8 +337,8 @@ def test_team_short_and_a_link_cut_raise_alerts(tmp_path: Path, browser: Any, sh
     text = (SCENARIOS / "moving.toml").read_text()
     text = text.replace("uav_count = 3", "uav_count = 2").replace(
         "require_minimum_team = true", "require_minimum_team = false")
-    text += ("\n[[faults]]\nkind = \"link-loss\"\nvehicle = \"uav-1\"\nat_s = 6.0\n"
-             "duration_s = 15.0\n")
+    text += ("\n[[faults]]\nkind = \"link-loss\"\nvehicle = \"uav-1\"\nat_s = 30.0\n"
+             "duration_s = 40.0\n")
     path = tmp_path / "short.toml"
     path.write_text(text)
     assert sc.fleet.uav_count == 3
@@ -338,25 +347,21 @@ def test_team_short_and_a_link_cut_raise_alerts(tmp_path: Path, browser: Any, sh
         srv.wait_for("the team to form", lambda: get(srv, "/api/snapshot")["phase"] == "escorting",
                      timeout_s=90)
         page = open_page(browser, srv, problems)
+        # amber: the team is short of the chapter's minimum (2 of 3; 1 of 3 once uav-1 is cut)
+        page.wait_for_function(
+            "() => document.querySelector('#status').dataset.level === 'amber'", timeout=10_000)
+        text = page.locator("#status").inner_text()
+        m = re.search(r"team (\d) of 3 needed \(moving\) · (\d) UAVs? short", text)
+        assert m and int(m.group(1)) in (1, 2) and int(m.group(1)) + int(m.group(2)) == 3, text
         p = get(srv, "/api/protection")
-        assert (p["team_present"], p["team_needed"]) == (2, 3)
-        status = page.locator("#status")
-        page.wait_for_function("() => document.querySelector('#status').dataset.level === 'amber'"
-                               " || document.querySelector('#status').dataset.level === 'grey'",
-                               timeout=5_000)
-        if status.get_attribute("data-level") == "grey":  # uav-1 may be lost already
-            assert get(srv, "/api/snapshot")["phase"] != "escorting" or not all(
-                u["link_ok"] for u in get(srv, "/api/fleet"))
-        else:
-            assert "team 2 of 3 needed (moving)" in status.inner_text()
-            assert "1 UAV short" in status.inner_text()
+        assert p["team_needed"] == 3 and p["team_present"] < 3
         alert(page, "team").wait_for(timeout=5_000)
 
         # the link cut: an alert, the row marked lost with the age of its last message
-        alert(page, "link:uav-1").wait_for(timeout=30_000)
+        page.wait_for_function(
+            "() => document.querySelector(\"#vehicles tr[data-uav='uav-1'] td.link\")"
+            ".textContent.startsWith('LOST')", timeout=40_000)
         assert "link lost" in alert(page, "link:uav-1").inner_text()
-        link = page.locator("#vehicles tr[data-uav='uav-1'] td.link").inner_text()
-        assert link.startswith("LOST"), link
         assert "lost" in (page.locator("#vehicles tr[data-uav='uav-1']").get_attribute("class")
                           or "")
         page.screenshot(path=str(shots / "11-link-lost.png"))

@@ -9,8 +9,11 @@ from __future__ import annotations
 from fastapi import APIRouter, FastAPI
 from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import HTMLResponse
+from fastapi.staticfiles import StaticFiles
 
-ASSETS_PATH = "/static/swagger-ui"
+from gcs.api.routes.dashboard import STATIC_DIR
+
+ASSETS_PATH = "/docs-assets"
 
 router = APIRouter(include_in_schema=False)
 
@@ -27,6 +30,6 @@ async def swagger_ui() -> HTMLResponse:
 
 
 def install_docs(app: FastAPI) -> None:
-    """Serve ``/docs`` from this machine (the app is built with docs_url=None); its assets are
-    under ``/static`` with the dashboard's."""
+    """Serve ``/docs`` and its assets from this machine (the app is built with docs_url=None)."""
     app.include_router(router)
+    app.mount(ASSETS_PATH, StaticFiles(directory=STATIC_DIR / "swagger-ui"), name="docs-assets")

@@ -322,8 +322,11 @@ class GcsMap {
     ctx.closePath(); ctx.stroke(); ctx.setLineDash([]);
     const top = this.fence.reduce((p, q) => (q.y > p.y || (q.y === p.y && q.x < p.x) ? q : p));
     const s = this.localToScreen(top), alt = this.fenceAlt || [];
+    const w = this.canvas.clientWidth, h = this.canvas.clientHeight;
+    // at its top-left corner, kept in view when the corner is not
+    const x = Math.min(Math.max(s.x + 4, 60), w - 180), y = Math.min(Math.max(s.y + 13, 26), h - 30);
     ctx.fillStyle = "#f5a524cc"; ctx.font = "11px system-ui";
-    ctx.fillText(`geofence${alt.length ? ` (alt ${alt[0]}-${alt[1]} m)` : ""}`, s.x + 4, s.y + 13);
+    ctx.fillText(`geofence${alt.length ? ` (alt ${alt[0]}-${alt[1]} m)` : ""}`, x, y);
   }
 
   _line(coords) {

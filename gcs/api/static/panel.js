@@ -37,7 +37,8 @@ function statusOf(s, staleS) {
   let cls = "green";
   if (!p.covered_now) cls = "red";
   else if (short || (frac !== null && frac !== undefined && frac < 0.95)) cls = "amber";
-  const note = short ? ` · ${p.team_needed - p.team_present} UAV short of the chapter's minimum: gaps expected` : "";
+  const gap = p.team_needed - p.team_present;
+  const note = short ? ` · ${gap} UAV${gap > 1 ? "s" : ""} short of the chapter's minimum: gaps expected` : "";
   return { cls, text: `${now} · ${minute} · ${team}${note}` };
 }
 
