@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import math
 import time
 from dataclasses import replace
 from typing import Protocol
@@ -131,8 +130,8 @@ class VehicleClock:
     other vehicle's link timeout) is not moved by it.  A vehicle that keeps talking but whose
     clock falls behind the mission clock by more than ``MAX_VEHICLE_LAG_S`` (it runs slower
     than the others: separate simulator processes under load) is pulled up to that bound, so
-    it is not taken for a lost link (a real SITL instance starved of CPU, or one
-    stopped and continued: what it sends now is news); the total correction per vehicle is kept in ``lag``.
+    it is not taken for a lost link (a real SITL instance starved of CPU, or one stopped and
+    continued: what it sends now is news); the total correction per vehicle is in ``lag``.
     """
 
     def __init__(self, period_s: float = 0.1, speedup: float = 1.0) -> None:

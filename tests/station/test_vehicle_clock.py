@@ -83,7 +83,8 @@ def test_a_vehicle_whose_clock_falls_behind_is_re_anchored_so_its_messages_count
 ) -> None:
     """Real SITL instances each keep their own clock: one starved of CPU runs slower, one that
     was stopped (SIGSTOP) goes on from where it stopped.  Its messages arrive now, so they are
-    stamped within MAX_VEHICLE_LAG_S of the mission clock (else its link would seem lost for good)."""
+    stamped within MAX_VEHICLE_LAG_S of the mission clock (else its link would seem lost for
+    good)."""
     clock = VehicleClock(0.1, speedup=4.0)
     t1 = t2 = 20.0
     for _ in range(200):  # uav-2 runs at 0.8 of uav-1's pace
