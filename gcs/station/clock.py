@@ -182,7 +182,10 @@ class VehicleClock:
                 lead = aligned - wall * self.speedup
             lead = max(lead, best_lead)
         if self._now is not None and aligned < self._now - MAX_VEHICLE_LAG_S:
-            behind = self._now - MAX_VEHICLE_LAG_S - aligned
+            # A vehicle that talked all along is pulled up to the bound; one that comes back
+            # from a silence (stopped and continued: SIGSTOP / SIGCONT) sends news, stamped now.
+            resumed = last is not None and wall - last[2] >= SILENT_FLEET_WALL_S
+            behind = self._now - (0.0 if resumed else MAX_VEHICLE_LAG_S) - aligned
             aligned += behind
             self._offsets[vid] = tel.time_s - aligned
             lag = self.lag.vehicle_lag_corrected_s
