@@ -5,13 +5,14 @@
     python -m sitl --vehicles copter:3,rover:1 --home -35.363261,149.165230,584,353 --speedup 5
 
 prints one line per vehicle (type, system id, MAVLink addresses), e.g.
-``copter sysid 1: tcp://127.0.0.1:5760 udp://127.0.0.1:14550``, and runs until Ctrl-C (or
-SIGTERM), which stops everything.  Instance I has system id I+1, TCP port 5760+10*I and UDP port
-14550+10*I (``--tcp-base-port`` / ``--udp-base-port`` move them).  A vehicle starts simulating
-when its first client connects.  ``--backend ardupilot`` starts real ArduPilot SITL binaries
-instead (see :mod:`sitl.ardupilot`).  Fault switches (built-in backend): ``--fault`` (see
-:mod:`sitl.faults`, e.g. ``--fault drop:2@30 --fault restore:2@40``) and the same text typed on
-standard input while it runs.
+``copter sysid 1: tcp://127.0.0.1:5760``, and runs until Ctrl-C (or SIGTERM), which stops
+everything.  Instance I has system id I+1 and TCP port 5760+10*I (SERIAL0, one client at a time;
+SERIAL1 / SERIAL2 on 5762 / 5763 + 10*I for further ground stations); ``--udp-base-port P``
+also serves UDP on P+10*I (none by default: a ground station may listen on 14550 itself).
+A vehicle starts simulating when its first client connects.  ``--backend ardupilot`` starts
+real ArduPilot SITL binaries instead (see :mod:`sitl.ardupilot`).  Fault switches (built-in
+backend): ``--fault`` (see :mod:`sitl.faults`, e.g. ``--fault drop:2@30 --fault restore:2@40``)
+and the same text typed on standard input while it runs.
 """
 
 from __future__ import annotations
@@ -50,8 +51,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="builtin simulator (default) or real ArduPilot SITL binaries")
     p.add_argument("--tcp-base-port", type=int, default=TCP_BASE_PORT,
                    help=f"TCP port of instance 0 (default {TCP_BASE_PORT}; 0: the OS picks)")
-    p.add_argument("--udp-base-port", type=int, default=UDP_BASE_PORT,
-                   help=f"UDP port of instance 0 (default {UDP_BASE_PORT}; 0: the OS picks)")
+    p.add_argument("--udp-base-port", type=int, default=None,
+                   help=f"also serve MAVLink on UDP (udpin), instance 0 on this port (e.g. "
+                        f"{UDP_BASE_PORT}; 0: the OS picks); default: TCP only, as real SITL, so "
+                        f"a ground station can listen on {UDP_BASE_PORT} itself")
     p.add_argument("--position-delay", type=float, default=5.0,
                    help="simulated seconds without a position after boot")
     p.add_argument("--no-wait", action="store_true",

@@ -72,7 +72,7 @@ class CopterBehaviour(Behaviour):
             "WPNAV_SPEED_DN": ParamDef(p.descent_m_s * 100), "WPNAV_RADIUS": ParamDef(200.0),
             "LAND_SPEED": ParamDef(p.land_speed_m_s * 100, INT16), "RTL_ALT": ParamDef(1500, INT32),
             "GUID_TIMEOUT": ParamDef(3.0), "DISARM_DELAY": ParamDef(10, INT8),
-            "BATT_CAPACITY": ParamDef(self.battery_capacity_mah),
+            "BATT_CAPACITY": ParamDef(self.battery_capacity_mah, INT32),
             "FRAME_CLASS": ParamDef(1, INT8),
         }
 

@@ -76,6 +76,11 @@ def _validate(item: MissionItem) -> int:
     return int(mav.MAV_MISSION_ACCEPTED)
 
 
+_STORED_FRAME = {mav.MAV_FRAME_GLOBAL_INT: mav.MAV_FRAME_GLOBAL,
+                 mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: mav.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                 mav.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: mav.MAV_FRAME_GLOBAL_TERRAIN_ALT}
+
+
 class MissionStore:
     """The stored lists and the protocol state of one vehicle."""
 
@@ -128,7 +133,8 @@ class MissionStore:
 
     def _request(self, v: SimVehicle, seq: int) -> None:
         self._last_request_s = v.now_s
-        v.mav.mission_request_int_send(*self._upload_peer, seq, self._upload_type)
+        # ArduPilot asks with MISSION_REQUEST (answered with MISSION_ITEM or MISSION_ITEM_INT)
+        v.mav.mission_request_send(*self._upload_peer, seq, self._upload_type)
 
     def _next_missing(self) -> int | None:
         assert self._upload is not None
@@ -146,7 +152,8 @@ class MissionStore:
             v.mav.mission_ack_send(*self._upload_peer, mav.MAV_MISSION_INVALID_PARAM5_X, mtype)
             return
         x, y = (msg.x, msg.y) if is_int else (round(msg.x * 1e7), round(msg.y * 1e7))
-        item = MissionItem(msg.seq, msg.frame, msg.command, msg.autocontinue,
+        frame = _STORED_FRAME.get(msg.frame, msg.frame)  # ArduPilot keeps the non-INT frame
+        item = MissionItem(msg.seq, frame, msg.command, msg.autocontinue,
                            (msg.param1, msg.param2, msg.param3, msg.param4), x, y, msg.z)
         if mtype == 0 and msg.seq == 0:
             item = replace(item, frame=mav.MAV_FRAME_GLOBAL)  # the home placeholder
@@ -171,8 +178,8 @@ class MissionStore:
             self.other[mtype] = items
             return
         self.items = items
-        self.complete = False
-        if not 0 < self.current_seq < len(items):
+        was_complete, self.complete = self.complete, False
+        if was_complete or not 0 < self.current_seq < len(items):  # ArduPilot: from item 1
             self.current_seq = 1 if len(items) > 1 else 0
         v.behaviour.on_mission_changed(v)
 

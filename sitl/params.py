@@ -30,19 +30,21 @@ class ParamDef:
 
 
 def common_params(sysid: int) -> dict[str, ParamDef]:
-    """Parameters every ArduPilot vehicle has (those that matter to this simulator)."""
+    """Parameters every ArduPilot vehicle has (those that matter to this simulator), under the
+    names of ArduPilot 4.7 (the real SITL binaries: MAV_SYSID was SYSID_THISMAV, MAV_GCS_SYSID
+    was SYSID_MYGCS, MAV1_* were SR0_*)."""
     return {
-        "SYSID_THISMAV": ParamDef(sysid, INT16),
-        "SYSID_MYGCS": ParamDef(255, INT16),
+        "MAV_SYSID": ParamDef(sysid, INT16),
+        "MAV_GCS_SYSID": ParamDef(255, INT16),
         "BATT_CAPACITY": ParamDef(3300, INT32),
         "BATT_MONITOR": ParamDef(4, INT8),
         "BATT_FS_CRT_ACT": ParamDef(0, INT8),
         "ARMING_CHECK": ParamDef(1, INT32),
-        "SR0_EXT_STAT": ParamDef(0, INT16),
-        "SR0_POSITION": ParamDef(0, INT16),
-        "SR0_EXTRA1": ParamDef(0, INT16),
-        "SR0_EXTRA2": ParamDef(0, INT16),
-        "SR0_EXTRA3": ParamDef(0, INT16),
+        "MAV1_EXT_STAT": ParamDef(0, INT16),
+        "MAV1_POSITION": ParamDef(0, INT16),
+        "MAV1_EXTRA1": ParamDef(0, INT16),
+        "MAV1_EXTRA2": ParamDef(0, INT16),
+        "MAV1_EXTRA3": ParamDef(0, INT16),
         "SIM_SPEEDUP": ParamDef(1, REAL32),
     }
 

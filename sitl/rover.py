@@ -28,7 +28,7 @@ from sitl.modes import (
     command_point,
     distance_xy_m,
 )
-from sitl.params import INT8, ParamDef, ParamTable
+from sitl.params import INT8, INT32, ParamDef, ParamTable
 from sitl.spec import VehicleType
 
 if TYPE_CHECKING:
@@ -68,7 +68,7 @@ class RoverBehaviour(Behaviour):
             "WP_SPEED": ParamDef(p.cruise_speed_m_s), "CRUISE_SPEED": ParamDef(p.cruise_speed_m_s),
             "WP_RADIUS": ParamDef(2.0), "ATC_ACCEL_MAX": ParamDef(p.accel_m_s2),
             "MIS_DONE_BEHAVE": ParamDef(0, INT8),
-            "BATT_CAPACITY": ParamDef(self.battery_capacity_mah),
+            "BATT_CAPACITY": ParamDef(self.battery_capacity_mah, INT32),
         }
 
     def physics_from_params(self, phys: physics.VehicleParams,

@@ -16,10 +16,12 @@ from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
+from sitl.telemetry_extra import EXTRA_GROUPS, EXTRA_SENDERS
+
 if TYPE_CHECKING:
     from sitl.vehicle import SimVehicle
 
-FIRMWARE_VERSION = (4, 5, 7)
+FIRMWARE_VERSION = (4, 7, 0)  # the real SITL binaries' "V4.7.0-dev"
 _SENSORS = (
     mav.MAV_SYS_STATUS_SENSOR_3D_GYRO
     | mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL
@@ -37,6 +39,7 @@ _SENSORS = (
     | mav.MAV_SYS_STATUS_PREARM_CHECK
 )
 _NEEDS_POSITION = mav.MAV_SYS_STATUS_SENSOR_GPS | mav.MAV_SYS_STATUS_PREARM_CHECK
+_PRESENT = _SENSORS | mav.MAV_SYS_STATUS_GEOFENCE  # present and healthy; enabled with the fence
 CAPABILITIES = (
     mav.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
     | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
@@ -47,6 +50,13 @@ CAPABILITIES = (
     | mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     | mav.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
     | mav.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+    # and the rest real ArduPilot SITL announces (0xFBEF in all): MAVFTP is answered (with a
+    # NAK for files, so a client falls back to PARAM_REQUEST_LIST at once; sitl.ftp)
+    | mav.MAV_PROTOCOL_CAPABILITY_FTP
+    | mav.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    | mav.MAV_PROTOCOL_CAPABILITY_TERRAIN
+    | mav.MAV_PROTOCOL_CAPABILITY_FLIGHT_TERMINATION
+    | mav.MAV_PROTOCOL_CAPABILITY_COMPASS_CALIBRATION
 )
 
 
@@ -59,12 +69,42 @@ def _cdeg_heading(v: SimVehicle) -> int:
     return round((90.0 - math.degrees(v.state.heading_rad)) % 360.0 * 100) % 36000
 
 
+# HEARTBEAT base_mode as the real SITL binaries send it (measured with the conformance probe):
+# ArduCopter the same in every mode (custom mode, stabilize, guided and manual input enabled);
+# ArduRover manual input in its manual modes, guided in its autopilot modes; planes as before.
+F = mav
+COPTER_BASE_MODE = (F.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | F.MAV_MODE_FLAG_STABILIZE_ENABLED
+                    | F.MAV_MODE_FLAG_GUIDED_ENABLED | F.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED)
+OTHER_BASE_MODE = (F.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | F.MAV_MODE_FLAG_STABILIZE_ENABLED
+                   | F.MAV_MODE_FLAG_GUIDED_ENABLED | F.MAV_MODE_FLAG_AUTO_ENABLED)
+ROVER_MANUAL_MODES = frozenset({0, 1, 3, 16})  # MANUAL, ACRO, STEERING, INITIALISING
+ROVER_AUTOPILOT_MODES = frozenset({5, 6, 9, 10, 11, 12, 15})  # LOITER ... GUIDED
+# AUTOPILOT_VERSION capabilities: ArduRover announces neither terrain nor flight termination
+ROVER_CAPABILITIES_REMOVED = (F.MAV_PROTOCOL_CAPABILITY_TERRAIN
+                              | F.MAV_PROTOCOL_CAPABILITY_FLIGHT_TERMINATION)
+
+
+def base_mode(v: SimVehicle) -> int:
+    mav_type = v.behaviour.mav_type
+    if mav_type == mav.MAV_TYPE_GROUND_ROVER:
+        base = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if v.mode in ROVER_MANUAL_MODES:
+            base |= mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        if v.mode in ROVER_AUTOPILOT_MODES:
+            base |= mav.MAV_MODE_FLAG_GUIDED_ENABLED
+    elif mav_type == mav.MAV_TYPE_QUADROTOR:
+        base = COPTER_BASE_MODE
+    else:
+        base = OTHER_BASE_MODE
+    return int(base | (mav.MAV_MODE_FLAG_SAFETY_ARMED if v.armed else 0))
+
+
 def send_heartbeat(v: SimVehicle) -> None:
-    base = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mav.MAV_MODE_FLAG_STABILIZE_ENABLED
-    base |= mav.MAV_MODE_FLAG_GUIDED_ENABLED | mav.MAV_MODE_FLAG_AUTO_ENABLED
-    if v.armed:
-        base |= mav.MAV_MODE_FLAG_SAFETY_ARMED
-    status = mav.MAV_STATE_ACTIVE if v.armed else mav.MAV_STATE_STANDBY
+    base = base_mode(v)
+    # ArduCopter armed on the ground is still STANDBY; ArduRover armed is ACTIVE
+    on_ground = (v.behaviour.landed_state(v) == mav.MAV_LANDED_STATE_ON_GROUND
+                 and v.behaviour.mav_type != mav.MAV_TYPE_GROUND_ROVER)
+    status = mav.MAV_STATE_ACTIVE if v.armed and not on_ground else mav.MAV_STATE_STANDBY
     if v.battery.critical:
         status = mav.MAV_STATE_CRITICAL
     v.mav.heartbeat_send(v.behaviour.mav_type, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, base, v.mode,
@@ -72,12 +112,12 @@ def send_heartbeat(v: SimVehicle) -> None:
 
 
 def send_sys_status(v: SimVehicle) -> None:
-    health = _SENSORS if v.position_ok else _SENSORS & ~_NEEDS_POSITION
+    health = _PRESENT if v.position_ok else _PRESENT & ~_NEEDS_POSITION
     if v.battery.critical:
         health &= ~mav.MAV_SYS_STATUS_SENSOR_BATTERY
     b = v.battery
     v.mav.sys_status_send(
-        _SENSORS, _SENSORS, health, 200, round(b.voltage_v * 1000), round(b.current_a * 100),
+        _PRESENT, _SENSORS, health, 200, round(b.voltage_v * 1000), round(b.current_a * 100),
         round(b.remaining_pct), 0, 0, 0, 0, 0, 0,
     )
 
@@ -164,7 +204,10 @@ def send_extended_sys_state(v: SimVehicle) -> None:
 
 
 def send_mission_current(v: SimVehicle) -> None:
-    v.mav.mission_current_send(v.mission.current_seq, v.mission.count, v.mission.state(v), 0)
+    # as ArduPilot: total leaves out home (item 0); mission_mode 1 while in the AUTO mode
+    in_auto = int(v.mode == v.behaviour.auto_mode)
+    v.mav.mission_current_send(v.mission.current_seq, max(v.mission.count - 1, 0),
+                               v.mission.state(v), in_auto)
 
 
 def send_system_time(v: SimVehicle) -> None:
@@ -173,13 +216,26 @@ def send_system_time(v: SimVehicle) -> None:
 
 def send_autopilot_version(v: SimVehicle) -> None:
     major, minor, patch = FIRMWARE_VERSION
-    sw = (major << 24) | (minor << 16) | (patch << 8) | mav.FIRMWARE_VERSION_TYPE_OFFICIAL
-    v.mav.autopilot_version_send(CAPABILITIES, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0x1209,
+    sw = (major << 24) | (minor << 16) | (patch << 8) | mav.FIRMWARE_VERSION_TYPE_DEV
+    capabilities = CAPABILITIES
+    if v.behaviour.mav_type == mav.MAV_TYPE_GROUND_ROVER:
+        capabilities &= ~ROVER_CAPABILITIES_REMOVED
+    v.mav.autopilot_version_send(capabilities, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0x1209,
                                  0x5740, 0x5EED0000 + v.sysid)
 
 
+_EKF_WITH_POSITION = (mav.EKF_ATTITUDE | mav.EKF_VELOCITY_HORIZ | mav.EKF_VELOCITY_VERT
+                      | mav.EKF_POS_HORIZ_REL | mav.EKF_POS_HORIZ_ABS | mav.EKF_POS_VERT_ABS
+                      | mav.EKF_PRED_POS_HORIZ_REL | mav.EKF_PRED_POS_HORIZ_ABS)
+_EKF_NO_POSITION = (mav.EKF_ATTITUDE | mav.EKF_VELOCITY_HORIZ | mav.EKF_VELOCITY_VERT
+                    | mav.EKF_CONST_POS_MODE)
+
+
 def send_ekf_status_report(v: SimVehicle) -> None:
-    good = 0x1FF if v.position_ok else 0x7  # attitude + velocities only, no position
+    # with a position: attitude, velocities, relative/absolute horizontal and absolute
+    # vertical position, predicted horizontal positions (ArduPilot's 0x33F); before one:
+    # attitude and velocities in constant-position mode
+    good = _EKF_WITH_POSITION if v.position_ok else _EKF_NO_POSITION
     v.mav.ekf_status_report_send(good, 0.01, 0.01, 0.01, 0.01, 0.0)
 
 
@@ -253,4 +309,7 @@ STREAM_GROUPS: dict[int, tuple[int, ...]] = {
         mav.MAVLINK_MSG_ID_EKF_STATUS_REPORT,
     ),
 }
+SENDERS |= EXTRA_SENDERS
+for _group, _ids in EXTRA_GROUPS.items():
+    STREAM_GROUPS[_group] = (*STREAM_GROUPS[_group], *_ids)
 ALL_STREAMED = tuple(m for group in STREAM_GROUPS.values() for m in group)

@@ -2,8 +2,12 @@
 
 The transport knows nothing about MAVLink: it hands every chunk of received bytes, tagged with
 the channel it came on (one per TCP client, one for the UDP socket), to a ``receive`` callback,
-and sends each outgoing packet to every connected TCP client and to the last UDP peer (the one
-that sent to the socket most recently, as ArduPilot's ``udpin`` serial ports do).
+and sends each outgoing packet to one channel (:meth:`VehicleTransport.send_to`: a reply, or a
+stream at that channel's rates) or to every channel (:meth:`VehicleTransport.send`).  As real
+SITL: SERIAL0 on the TCP port takes one client at a time (a second one waits, connected but
+not served, until the first has gone), SERIAL1 / SERIAL2 on TCP port + 2 / + 3 serve a second
+and third ground station (each also one client at a time), and the UDP socket answers the last
+peer that sent to it (ArduPilot's ``udpin``).
 
 :class:`LinkFaults` are the fault switches of the link (all mutable at any time):
 
@@ -17,6 +21,7 @@ that sent to the socket most recently, as ArduPilot's ``udpin`` serial ports do)
 from __future__ import annotations
 
 import asyncio
+import functools
 import logging
 import random
 from collections.abc import Callable
@@ -26,6 +31,7 @@ from typing import cast
 log = logging.getLogger(__name__)
 
 Receive = Callable[[object, bytes], None]
+
 
 
 @dataclass
@@ -71,23 +77,43 @@ class LinkFaults:
 
 
 class _TcpClient(asyncio.Protocol):
-    def __init__(self, owner: VehicleTransport) -> None:
+    def __init__(self, owner: VehicleTransport, serial: int = 0) -> None:
         self._owner = owner
+        self.serial = serial  # SERIALn: 0 on the TCP port, 1 / 2 on port + 2 / + 3
         self.transport: asyncio.Transport | None = None
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self.transport = cast(asyncio.Transport, transport)
+        if any(c.serial == self.serial for c in self._owner.tcp_clients):
+            # as real SITL: one client per serial port; a further one waits (connected, but
+            # neither read nor written) until the one before it has gone
+            log.debug("SERIAL%d of port %d is taken: a client waits", self.serial,
+                      self._owner.tcp_port)
+            self._owner.waiting.append(self)
+            return
+        self._accept()
+
+    def _accept(self) -> None:
         self._owner.tcp_clients.append(self)
         log.debug("tcp client connected to port %d", self._owner.tcp_port)
         self._owner.on_connect()
 
     def data_received(self, data: bytes) -> None:
-        self._owner.deliver(self, data)
+        if self in self._owner.tcp_clients:  # not a second client being closed
+            self._owner.deliver(self, data)
 
     def connection_lost(self, exc: Exception | None) -> None:
-        if self in self._owner.tcp_clients:
-            self._owner.tcp_clients.remove(self)
-        self._owner.channel_closed(self)
+        owner = self._owner
+        if self in owner.waiting:
+            owner.waiting.remove(self)
+            return
+        if self in owner.tcp_clients:
+            owner.tcp_clients.remove(self)
+            owner.channel_closed(self)
+            nxt = next((c for c in owner.waiting if c.serial == self.serial), None)
+            if nxt is not None:
+                owner.waiting.remove(nxt)
+                nxt._accept()
 
     def write(self, data: bytes) -> None:
         t = self.transport
@@ -135,14 +161,18 @@ class VehicleTransport:
         start_on_udp: bool = True,
     ) -> None:
         self.host, self.tcp_port, self.udp_port = host, tcp_port, udp_port
+        self.requested_tcp_port = tcp_port
         self.faults = faults
         self.tcp_clients: list[_TcpClient] = []
+        self.waiting: list[_TcpClient] = []  # connected to a taken serial port, not yet served
         self._receive = receive
         self._on_first_client = on_first_client
         self._closed_cb = channel_closed
         self._start_on_udp = start_on_udp
         self._server: asyncio.Server | None = None
         self._udp: _UdpSocket | None = None
+        self._serial_servers: list[asyncio.Server] = []
+        self.serial_ports: list[int] = []  # SERIAL1, SERIAL2 (those that could be bound)
         self._connected = False
         self._loop: asyncio.AbstractEventLoop | None = None
 
@@ -152,6 +182,17 @@ class VehicleTransport:
             lambda: _TcpClient(self), self.host, self.tcp_port, reuse_address=True
         )
         self.tcp_port = self._server.sockets[0].getsockname()[1]  # the real one if 0 was asked
+        for serial, offset in ((1, 2), (2, 3)):
+            port = self.tcp_port + offset if tcp_port_asked(self) else 0
+            try:
+                server = await self._loop.create_server(
+                    functools.partial(_TcpClient, self, serial), self.host, port,
+                    reuse_address=True)
+            except OSError as exc:  # a busy neighbour port costs the extra ground station only
+                log.warning("SERIAL%d on port %d not served: %s", serial, port, exc)
+                continue
+            self._serial_servers.append(server)
+            self.serial_ports.append(server.sockets[0].getsockname()[1])
         if self.udp_port is not None:
             try:
                 transport, proto = await self._loop.create_datagram_endpoint(
@@ -166,12 +207,13 @@ class VehicleTransport:
     async def aclose(self) -> None:
         if self._udp is not None and self._udp.transport is not None:
             self._udp.transport.close()
-        for client in list(self.tcp_clients):
+        for client in [*self.tcp_clients, *self.waiting]:
             if client.transport is not None:
                 client.transport.abort()
-        if self._server is not None:
-            self._server.close()
-            await self._server.wait_closed()
+        for server in [*self._serial_servers, self._server]:
+            if server is not None:
+                server.close()
+                await server.wait_closed()
 
     def on_connect(self, udp: bool = False) -> None:
         if not self._connected and (not udp or self._start_on_udp):
@@ -206,3 +248,24 @@ class VehicleTransport:
             client.write(data)
         if self._udp is not None:
             self._udp.write(data)
+
+    def channels(self) -> list[object]:
+        """The channels that can be written to now: TCP clients, the UDP socket with a peer."""
+        found: list[object] = list(self.tcp_clients)
+        if self._udp is not None and self._udp.peer is not None:
+            found.append(self._udp)
+        return found
+
+    def send_to(self, channel: object, data: bytes) -> None:
+        """One packet to one channel (a reply, or a stream at that channel's rates)."""
+        if not isinstance(channel, _TcpClient | _UdpSocket) or not self.faults.passes_out():
+            return
+        if self.faults.latency_s > 0 and self._loop is not None:
+            self._loop.call_later(self.faults.latency_s, channel.write, data)
+        else:
+            channel.write(data)
+
+
+def tcp_port_asked(transport: VehicleTransport) -> bool:
+    """Whether fixed ports are in use (SERIAL1/2 follow the TCP port), not OS-chosen ones."""
+    return transport.requested_tcp_port != 0

@@ -8,6 +8,11 @@ pre-arm checks).  The world (:mod:`sitl.world`) steps it with the shared simulat
 vehicle type's behaviour (:mod:`sitl.modes`, :mod:`sitl.copter`, ...) turns modes, commands and
 missions into targets for the pure physics (:mod:`sitl.physics`).
 
+Every channel (a TCP client on SERIAL0/1/2, the UDP peer) has its own stream rates, as
+ArduPilot's per-serial-port ``SRn_*`` rates: a REQUEST_DATA_STREAM or SET_MESSAGE_INTERVAL
+changes the rates of the channel it came on, and replies (COMMAND_ACK, PARAM_VALUE, MISSION_*)
+go to the asking channel only; STATUSTEXT goes to every channel.
+
 Incoming messages addressed to another system (or to a component other than the autopilot) are
 ignored; a message that cannot be parsed, or a handler that fails on odd values, is logged and
 dropped, never allowed to end the vehicle.
@@ -26,6 +31,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 from sitl import physics
 from sitl.battery import Battery
 from sitl.frame import LocalOrigin
+from sitl.ftp import on_file_transfer_protocol
 from sitl.mission import MissionStore
 from sitl.modes import Command, behaviour_for
 from sitl.params import ParamTable, common_params
@@ -56,7 +62,11 @@ class _Fanout:
         self._vehicle = vehicle
 
     def write(self, data: bytes) -> None:
-        self._vehicle.transport.send(data)
+        v = self._vehicle
+        if v.reply_channel is None:
+            v.transport.send(data)
+        else:
+            v.transport.send_to(v.reply_channel, data)
 
 
 class SimVehicle:
@@ -88,14 +98,21 @@ class SimVehicle:
         self.armed = False
         self.mode = self.behaviour.initial_mode
         self.home_set = False
+        self.home_locked = False
         self.home_x_m = self.home_y_m = self.home_alt_m = 0.0
-        self.intervals: dict[int, float] = {mav.MAVLINK_MSG_ID_HEARTBEAT: HEARTBEAT_INTERVAL_S}
-        self._due: dict[int, float] = {}
+        # the rates a new channel starts with; each channel's own, once it has talked
+        self.default_intervals: dict[int, float] = {
+            mav.MAVLINK_MSG_ID_HEARTBEAT: HEARTBEAT_INTERVAL_S}
+        self._streams: dict[object, dict[int, float]] = {}
+        self._due: dict[tuple[object, int], float] = {}
+        self.reply_channel: object | None = None  # where self.mav writes (None: every channel)
+        self._param_channel: object | None = None
+        self.mission_channel: object | None = None
         self.after_ack: list[Callable[[], object]] = []
         for msg_id in ALL_STREAMED:
             rate_hz = self.behaviour.default_stream_hz
             if rate_hz > 0:
-                self.intervals[msg_id] = 1.0 / rate_hz
+                self.default_intervals[msg_id] = 1.0 / rate_hz
         if not config.wait_for_client:
             self._first_client()
 
@@ -115,6 +132,9 @@ class SimVehicle:
 
     def _channel_closed(self, channel: object) -> None:
         self._parsers.pop(channel, None)
+        self._streams.pop(channel, None)
+        for key in [k for k in self._due if k[0] is channel]:
+            del self._due[key]
 
     @property
     def tcp_port(self) -> int:
@@ -153,7 +173,12 @@ class SimVehicle:
         return self.state.alt_m - self.home_alt_m
 
     def statustext(self, severity: int, text: str) -> None:
-        self.mav.statustext_send(severity, text.encode()[:50])
+        """To every channel, as ArduPilot's ``send_text``."""
+        asking, self.reply_channel = self.reply_channel, None
+        try:
+            self.mav.statustext_send(severity, text.encode()[:50])
+        finally:
+            self.reply_channel = asking
 
     def send_now(self, msg_id: int) -> bool:
         sender = SENDERS.get(msg_id)
@@ -169,14 +194,28 @@ class SimVehicle:
         self.send_now(mav.MAVLINK_MSG_ID_HOME_POSITION)
         self.send_now(mav.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN)
 
+    @property
+    def intervals(self) -> dict[int, float]:
+        """The stream intervals of the channel being answered (the defaults outside a reply)."""
+        if self.reply_channel is None:
+            return self.default_intervals
+        return self._streams.setdefault(self.reply_channel, dict(self.default_intervals))
+
     def set_interval(self, msg_id: int, interval_s: float | None) -> None:
-        """Stream ``msg_id`` every ``interval_s`` simulated seconds (None or <= 0: stop)."""
-        if interval_s is None or interval_s <= 0:
-            self.intervals.pop(msg_id, None)
-            self._due.pop(msg_id, None)
+        """Stream ``msg_id`` every ``interval_s`` simulated seconds (None or <= 0: stop) on the
+        channel being answered; outside a reply, on every channel and for new ones."""
+        if self.reply_channel is None:
+            targets = [self.default_intervals, *self._streams.values()]
         else:
-            self.intervals[msg_id] = max(interval_s, 0.02)
-            self._due[msg_id] = self.world_now_s
+            targets = [self.intervals]
+        for intervals in targets:
+            if interval_s is None or interval_s <= 0:
+                intervals.pop(msg_id, None)
+            else:
+                intervals[msg_id] = max(interval_s, 0.02)
+        for key in [k for k in self._due if k[1] == msg_id and
+                    (self.reply_channel is None or k[0] is self.reply_channel)]:
+            del self._due[key]
 
     def set_stream_group(self, stream_id: int, rate_hz: float) -> None:
         """REQUEST_DATA_STREAM: every message of that ArduPilot stream group at rate_hz."""
@@ -199,18 +238,35 @@ class SimVehicle:
         self.state = physics.step(self.phys, self.state, target, dt_s)
         self.battery.update(self.state.energy_used_j, physics.energy_rate_w(self.phys, self.state))
         self.behaviour.after_step(self)
-        for msg_id, interval_s in self.intervals.items():
-            due = self._due.get(msg_id, world_now_s)
-            if due <= world_now_s:
-                SENDERS[msg_id](self)
-                due += interval_s
-                self._due[msg_id] = due if due > world_now_s else world_now_s + interval_s
+        # each channel at its own rates (with no channel at all, the defaults are still encoded)
+        for channel in self.transport.channels() or [None]:
+            intervals = self._streams.get(channel) if channel is not None else None
+            if intervals is None:
+                intervals = self.default_intervals if channel is None else \
+                    self._streams.setdefault(channel, dict(self.default_intervals))
+            self.reply_channel = channel
+            try:
+                for msg_id, interval_s in intervals.items():
+                    key = (channel, msg_id)
+                    due = self._due.get(key, world_now_s)
+                    if due <= world_now_s:
+                        SENDERS[msg_id](self)
+                        due += interval_s
+                        self._due[key] = due if due > world_now_s else world_now_s + interval_s
+            finally:
+                self.reply_channel = None
 
     def tick(self) -> None:
-        """Once per world tick (wall-clock paced work: paced parameter lists, mission retries)."""
+        """Once per world tick (wall-clock paced work: paced parameter lists, mission retries),
+        each to the channel that asked for it."""
         if self.started and not self.crashed:
-            self.params.send_pending(self.mav)
-            self.mission.tick(self)
+            try:
+                self.reply_channel = self._param_channel
+                self.params.send_pending(self.mav)
+                self.reply_channel = self.mission_channel
+                self.mission.tick(self)
+            finally:
+                self.reply_channel = None
 
     def _param_changed(self, name: str, value: float) -> None:
         if name == "BATT_CAPACITY" and value > 0:
@@ -235,10 +291,13 @@ class SimVehicle:
         for msg in messages:
             if not self.faults.passes_in():
                 continue
+            self.reply_channel = channel
             try:
                 self._dispatch(msg)
             except Exception:
                 log.exception("sysid %d: message %s dropped", self.sysid, msg.get_type())
+            finally:
+                self.reply_channel = None
 
     def _addressed_to_me(self, msg: mav.MAVLink_message) -> bool:
         target_system = getattr(msg, "target_system", 0)
@@ -302,6 +361,7 @@ class SimVehicle:
         self.set_stream_group(msg.req_stream_id, float(rate_hz))
 
     def _on_param_request_list(self, msg: mav.MAVLink_message) -> None:
+        self._param_channel = self.reply_channel
         self.params.request_list()
 
     def _on_param_request_read(self, msg: mav.MAVLink_param_request_read_message) -> None:
@@ -316,6 +376,32 @@ class SimVehicle:
         if not self.mission.set_current(self, msg.seq):
             self.send_now(mav.MAVLINK_MSG_ID_MISSION_CURRENT)
 
+    def _on_mission_item(self, msg: Any, is_int: bool) -> None:
+        """A mission item; ``current = 2`` is the guided "fly here" (3: change altitude only),
+        as ArduPilot: flown in GUIDED mode and answered with a MISSION_ACK."""
+        if msg.current not in (2, 3) or getattr(msg, "mission_type", 0) != 0:
+            self.mission.on_item(self, msg, is_int)
+            return
+        lat, lon = (msg.x / 1e7, msg.y / 1e7) if is_int else (msg.x, msg.y)
+        if msg.current == 3:  # altitude only: here, at the new height
+            lat, lon = self.position_deg
+        frame = {mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: mav.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                 mav.MAV_FRAME_GLOBAL_INT: mav.MAV_FRAME_GLOBAL}.get(msg.frame, msg.frame)
+        ok = self.mode == self.behaviour.guided_mode and self.armed
+        if ok:
+            cmd = Command(mav.MAV_CMD_DO_REPOSITION, (-1.0, 0.0, 0.0, math.nan, lat, lon, msg.z),
+                          frame, False)
+            try:
+                ok = self.behaviour.handle_command(self, cmd) == mav.MAV_RESULT_ACCEPTED
+            except ValueError:
+                ok = False
+        result = mav.MAV_MISSION_ACCEPTED if ok else mav.MAV_MISSION_ERROR
+        self.mav.mission_ack_send(msg.get_srcSystem(), msg.get_srcComponent(), result, 0)
+
+    def _mission_from_here(self, handler: Callable[[SimVehicle, Any], None], msg: Any) -> None:
+        self.mission_channel = self.reply_channel  # its retries go where the transfer is
+        handler(self, msg)
+
     _HANDLERS: ClassVar[dict[str, Callable[[SimVehicle, Any], None]]] = {
         "COMMAND_LONG": _on_command_long,
         "COMMAND_INT": _on_command_int,
@@ -327,10 +413,11 @@ class SimVehicle:
         "PARAM_REQUEST_LIST": _on_param_request_list,
         "PARAM_REQUEST_READ": _on_param_request_read,
         "PARAM_SET": _on_param_set,
-        "MISSION_COUNT": lambda v, m: v.mission.on_count(v, m),
-        "MISSION_ITEM_INT": lambda v, m: v.mission.on_item(v, m, True),
-        "MISSION_ITEM": lambda v, m: v.mission.on_item(v, m, False),
-        "MISSION_REQUEST_LIST": lambda v, m: v.mission.on_request_list(v, m),
+        "MISSION_COUNT": lambda v, m: v._mission_from_here(v.mission.on_count, m),
+        "MISSION_ITEM_INT": lambda v, m: v._on_mission_item(m, True),
+        "MISSION_ITEM": lambda v, m: v._on_mission_item(m, False),
+        "FILE_TRANSFER_PROTOCOL": on_file_transfer_protocol,
+        "MISSION_REQUEST_LIST": lambda v, m: v._mission_from_here(v.mission.on_request_list, m),
         "MISSION_REQUEST_INT": lambda v, m: v.mission.on_request(v, m, True),
         "MISSION_REQUEST": lambda v, m: v.mission.on_request(v, m, False),
         "MISSION_CLEAR_ALL": lambda v, m: v.mission.on_clear_all(v, m),

@@ -87,6 +87,8 @@ def _arm_disarm(v: SimVehicle, cmd: Command) -> int:
             v.statustext(mav.MAV_SEVERITY_CRITICAL, f"PreArm: {reason}")
             return FAILED
         v.armed = True
+        if v.position_ok and not v.home_locked:  # ArduPilot: home is where it arms
+            v.set_home_here()
         v.behaviour.on_armed(v)
         return ACCEPTED
     if arm == 0.0:
@@ -122,6 +124,7 @@ def _do_set_home(v: SimVehicle, cmd: Command) -> int:
         return DENIED
     v.home_x_m, v.home_y_m = v.origin.to_local(lat, lon)
     v.home_alt_m = alt - v.origin.alt_m
+    v.home_locked = True  # a home given by the operator stays where it is at arming
     v.send_now(mav.MAVLINK_MSG_ID_HOME_POSITION)
     return ACCEPTED
 

@@ -170,7 +170,8 @@ class MavsdkHub:
             if loop.time() >= deadline:
                 raise ConnectionFailed(
                     f"no ArduPilot vehicle with system id {system_id} answered within "
-                    f"{timeout_s:g} s; check that it is running, its address and its SYSID_THISMAV")
+                    f"{timeout_s:g} s; check that it is running, its address and its "
+                    "MAV_SYSID (SYSID_THISMAV before ArduPilot 4.7)")
             await asyncio.sleep(DISCOVERY_POLL_S)
 
     async def wait_for_autopilots(

@@ -128,9 +128,9 @@ async def test_unknown_commands_are_unsupported_and_odd_values_are_refused() -> 
         c.send(c.mav.mission_count_encode(1, 1, 60000, 0))
         assert (await c.recv("MISSION_ACK", 2)).type == mav.MAV_MISSION_NO_SPACE
         c.send(c.mav.mission_count_encode(1, 1, 2, 0))
-        await c.recv("MISSION_REQUEST_INT", 2)
+        await c.recv("MISSION_REQUEST", 2)
         c.send(c.mav.mission_item_int_encode(1, 1, 0, 0, 16, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0))
-        await c.recv("MISSION_REQUEST_INT", 2)
+        await c.recv("MISSION_REQUEST", 2)
         c.send(c.mav.mission_item_int_encode(1, 1, 1, 6, 16, 0, 1, math.nan, 0, 0, 0,
                                              2_000_000_000, 0, 10, 0))
         assert (await c.recv("MISSION_ACK", 2)).type != mav.MAV_MISSION_ACCEPTED

@@ -42,7 +42,7 @@ async def _upload(c: MavClient, v: SimVehicle, points: list[tuple[float, float]]
     geo = [(0.0, 0.0)] + [v.origin.to_geo(e, n) for e, n in points]
     c.send(c.mav.mission_count_encode(v.sysid, 1, len(geo), 0))
     for _ in geo:
-        req = await c.recv("MISSION_REQUEST_INT", 2)
+        req = await c.recv("MISSION_REQUEST", 2)
         la, lo = geo[req.seq]
         cmd = first if (req.seq == 1 and first is not None) else command
         c.send(c.mav.mission_item_int_encode(

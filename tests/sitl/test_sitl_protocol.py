@@ -132,9 +132,9 @@ async def test_parameters_list_is_paced_and_complete_and_set_is_answered() -> No
         times = [t for t, m in client.received if m.get_type() == "PARAM_VALUE"]
         assert {m.param_index for m in values.values()} == set(range(first.param_count))
         for name in ("AIRSPEED_CRUISE", "ROLL_LIMIT_DEG", "WP_LOITER_RAD", "TKOFF_ALT",
-                     "SYSID_THISMAV"):
+                     "MAV_SYSID"):
             assert name in values
-        assert values["SYSID_THISMAV"].param_value == 1
+        assert values["MAV_SYSID"].param_value == 1
         # paced: not all in one burst (at most 5 per 20 ms world tick)
         assert times[-1] - times[0] >= 0.02 * (first.param_count // 5 - 1) * 0.8
         client.send(client.mav.param_set_encode(1, 1, b"WP_LOITER_RAD", 80.0,
@@ -162,7 +162,7 @@ async def test_mission_item_zero_is_home_and_download_matches_upload() -> None:
         items = [(0.0, 0.0)] + [(lat + 1e-4 * i, lon) for i in range(1, 4)]
         client.send(client.mav.mission_count_encode(1, 1, len(items), 0))
         for _ in items:
-            req = await client.recv("MISSION_REQUEST_INT", 2)
+            req = await client.recv("MISSION_REQUEST", 2)
             la, lo = items[req.seq]
             client.send(client.mav.mission_item_int_encode(
                 1, 1, req.seq, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mav.MAV_CMD_NAV_WAYPOINT,

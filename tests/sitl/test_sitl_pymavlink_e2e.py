@@ -85,7 +85,7 @@ async def _fly(v: SimVehicle) -> None:
         points = [(0.0, 0.0)] + [v.origin.to_geo(15.0, n) for n in (30.0, 40.0, 50.0)]
         c.send(c.mav.mission_count_encode(sid, 1, len(points), 0))
         for _ in points:
-            req = await c.recv("MISSION_REQUEST_INT", 2)
+            req = await c.recv("MISSION_REQUEST", 2)
             la, lo = points[req.seq]
             c.send(c.mav.mission_item_int_encode(
                 sid, 1, req.seq, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mav.MAV_CMD_NAV_WAYPOINT,
