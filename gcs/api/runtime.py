@@ -20,8 +20,9 @@ import logging
 import statistics
 import time
 from collections import deque
-from collections.abc import AsyncIterator, Sequence
+from collections.abc import AsyncIterator, Callable, Coroutine, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 from gcs.errors import InputError
 from gcs.geo import EnuPoint
@@ -151,6 +152,9 @@ class StationRuntime:
     source: str  # "built-in simulator" or "attached: N vehicles"
     autostart: bool
     lag: LoopLagMonitor = field(default_factory=LoopLagMonitor)
+    # run beside the station for as long as it runs (the simulator's watch: a vehicle's process
+    # or the whole simulator that exits becomes an event, and the station serves on)
+    beside: tuple[Callable[[], Coroutine[Any, Any, None]], ...] = ()
 
     def stats(self, window_s: float | None = None) -> dict[str, float | int]:
         return {**self.monitor.stats(window_s), **self.lag.stats(window_s)}
@@ -160,6 +164,8 @@ class StationRuntime:
         async with asyncio.TaskGroup() as tg:
             tg.create_task(self.station.run(), name="station")
             tg.create_task(self.lag.run(), name="loop-lag")
+            for job in self.beside:
+                tg.create_task(job(), name=getattr(job, "__name__", "beside"))
             if self.autostart:
                 await asyncio.sleep(0)
                 await start_escort(self.station)
@@ -266,6 +272,6 @@ async def _builtin_simulator(settings: Settings, scenario: Scenario
         monitor = TickMonitor(run.clock.period_s / settings.speedup)
         station.hooks.append(monitor)
         runtime = StationRuntime(station, monitor, "built-in simulator (MAVLink via MAVSDK)",
-                                 settings.autostart)
+                                 settings.autostart, beside=(sim.watch,))
         await wait_for_fleet(station)
         yield runtime

@@ -9,9 +9,11 @@ option is also a setting (``GCS_*`` environment variables, or a TOML file given 
 from __future__ import annotations
 
 import argparse
+import asyncio
 import contextlib
 import errno
 import logging
+import signal
 import socket
 import sys
 from typing import Any
@@ -69,6 +71,7 @@ def run_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from gcs.api.app import create_app
+    from gcs.commands.serve_signals import StoppableServer, Terminated, signals_as_exceptions
     from gcs.settings import load_settings
 
     overrides: dict[str, Any] = {
@@ -100,12 +103,23 @@ def run_serve(args: argparse.Namespace) -> int:
                             ws="websockets-sansio", timeout_graceful_shutdown=3)
     quiet = _DropStartupTraceback(app)
     logging.getLogger("uvicorn.error").addFilter(quiet)
+    server = StoppableServer(config)
     try:
-        with contextlib.suppress(KeyboardInterrupt):  # uvicorn re-raises Ctrl-C after shutdown
-            uvicorn.Server(config).run()
+        # uvicorn re-raises the signal it stopped on after its shutdown: with these handlers
+        # in place that ends here (SIGINT: KeyboardInterrupt; SIGTERM: _StoppedBy) instead of
+        # killing the process before it says so
+        with signals_as_exceptions(), contextlib.suppress(KeyboardInterrupt, Terminated):
+            server.run()
     except SystemExit:  # uvicorn exits when the lifespan start-up failed
         if app.state.startup_error is None:
             raise
+    except asyncio.CancelledError:  # a signal during the start-up (see _Server)
+        pass
+    if server.stopped_by is not None:
+        name = signal.Signals(server.stopped_by).name
+        when = "" if server.started else " during its start-up"
+        print(f"gcs serve: stopped by {name}{when} (station and vehicles closed)")
+        return 128 + server.stopped_by
     if app.state.startup_error is not None:  # the station could not start: one sentence
         raise app.state.startup_error
     print("gcs serve: stopped (station and vehicles closed)")
