@@ -364,8 +364,12 @@ class StationThread:
         self._api_loop = asyncio.get_running_loop()
         self._thread = threading.Thread(target=self._run, name="station", daemon=True)
         self._thread.start()
+        ready = asyncio.wrap_future(self._ready)
+        # cancelled while starting, nobody awaits it any more: what the start-up ended with
+        # (its own cancellation) is not an error to log
+        ready.add_done_callback(lambda f: f.cancelled() or f.exception())
         try:
-            runtime, bridge = await asyncio.shield(asyncio.wrap_future(self._ready))
+            runtime, bridge = await asyncio.shield(ready)
         except asyncio.CancelledError:
             await self.stop()
             raise

@@ -101,9 +101,9 @@ def run_serve(args: argparse.Namespace) -> int:
                             access_log=args.access_log,
                             log_level="info" if args.access_log else "warning",
                             ws="websockets-sansio", timeout_graceful_shutdown=3)
-    quiet = _DropStartupTraceback(app)
-    logging.getLogger("uvicorn.error").addFilter(quiet)
     server = StoppableServer(config)
+    quiet = _DropStartupTraceback(app, server)
+    logging.getLogger("uvicorn.error").addFilter(quiet)
     try:
         # uvicorn re-raises the signal it stopped on after its shutdown: with these handlers
         # in place that ends here (SIGINT: KeyboardInterrupt; SIGTERM: _StoppedBy) instead of
@@ -128,12 +128,16 @@ def run_serve(args: argparse.Namespace) -> int:
 
 class _DropStartupTraceback(logging.Filter):
     """uvicorn logs a failed lifespan start-up with a traceback; when the cause is one of ours
-    (it has a sentence for the operator), drop those records and let the CLI print the
-    sentence."""
+    (it has a sentence for the operator), or a signal that stopped the start-up (the CLI says
+    so), drop those records and let the CLI print the sentence."""
 
-    def __init__(self, app: Any) -> None:
+    def __init__(self, app: Any, server: Any) -> None:
         super().__init__()
         self.app = app
+        self.server = server
 
     def filter(self, record: logging.LogRecord) -> bool:
-        return self.app.state.startup_error is None or record.levelno < logging.ERROR
+        if record.levelno < logging.ERROR:
+            return True
+        stopped_starting = self.server.stopped_by is not None and not self.server.started
+        return self.app.state.startup_error is None and not stopped_starting

@@ -175,12 +175,14 @@ async def run_flown(
             wall_duration_s=time.monotonic() - wall0, mission_mode=mode, backend=backend,
             end_reason=reason,
         )
-        summary = write_report(result, out)
-        if cancelled is not None:
-            raise cancelled
-        if sim.gone is not None:
-            raise SimulatorError(f"{sim.gone}; the run ended early, its report (so far) is "
-                                 f"in {out}")
+        gone = sim.gone
+    # the vehicles' streams, MAVSDK and the simulator are closed first; the report (plots take
+    # seconds on a loaded machine) after
+    summary = write_report(result, out)
+    if cancelled is not None:
+        raise cancelled
+    if gone is not None:
+        raise SimulatorError(f"{gone}; the run ended early, its report (so far) is in {out}")
     return summary
 
 

@@ -85,14 +85,28 @@ def wait_for(what: str, check, timeout_s: float):  # type: ignore[no-untyped-def
     raise AssertionError(f"{what} within {timeout_s:g} s")
 
 
-def stopped_within(proc: subprocess.Popen[bytes], timeout_s: float) -> tuple[int, float]:
+# After a signal: the vehicles, MAVSDK and the simulator are closed within SIM_STOPPED_S, the
+# report is written after that (its plots take a few seconds on a loaded machine: importing
+# matplotlib alone took 2.5 s at load 18 on this 2-core machine), the process ends within
+# EXITED_S.
+SIM_STOPPED_S = 6.0
+EXITED_S = 15.0
+
+
+def stopped_within(proc: subprocess.Popen[bytes], timeout_s: float,
+                   sim: int | None = None) -> tuple[int, float, float | None]:
+    """(exit code, seconds until the process ended, seconds until ``sim`` was gone)."""
     t0 = time.monotonic()
-    try:
-        rc = proc.wait(timeout_s)
-    except subprocess.TimeoutExpired:
-        kill_group(proc)  # type: ignore[arg-type]
-        raise AssertionError(f"still running {timeout_s:g} s after the signal") from None
-    return rc, time.monotonic() - t0
+    sim_gone: float | None = None
+    while time.monotonic() - t0 < timeout_s:
+        if sim is not None and sim_gone is None and not alive(sim):
+            sim_gone = time.monotonic() - t0
+        rc = proc.poll()
+        if rc is not None:
+            return rc, time.monotonic() - t0, sim_gone
+        time.sleep(0.05)
+    kill_group(proc)  # type: ignore[arg-type]
+    raise AssertionError(f"still running {timeout_s:g} s after the signal")
 
 
 def no_send_failure_burst(log: Path) -> None:
@@ -132,10 +146,10 @@ def test_gcs_run_whose_simulator_is_killed_ends_with_its_report(tmp_path: Path) 
     sim = simulator_of(proc.pid)
     assert sim is not None
     os.kill(sim, signal.SIGKILL)
-    rc, took = stopped_within(proc, 15.0)
+    rc, took, _ = stopped_within(proc, 20.0)
     text = log.read_text()
     assert rc == 1, text[-2000:]
-    assert took <= 10.0
+    assert took <= EXITED_S
     errors = [line for line in text.splitlines() if line.startswith("gcs: error: ")]
     assert errors == [f"gcs: error: the simulator (the built-in simulator, pid {sim}) exited "
                       f"(killed by SIGKILL); the run ended early, its report (so far) is in "
@@ -157,10 +171,10 @@ def test_gcs_run_stops_on_sigterm_mid_flight_with_its_report(tmp_path: Path) -> 
     sim = simulator_of(proc.pid)
     assert sim is not None
     proc.send_signal(signal.SIGTERM)
-    rc, took = stopped_within(proc, 10.0)
+    rc, took, sim_gone = stopped_within(proc, 20.0, sim)
     text = log.read_text()
     assert rc == 128 + signal.SIGTERM, text[-2000:]
-    assert took <= 6.0
+    assert sim_gone is not None and sim_gone <= SIM_STOPPED_S and took <= EXITED_S
     assert f"gcs: stopped by SIGTERM; the run was stopped and its report (so far) is in {out}" \
         in text
     summary, _ = report(out)
@@ -174,10 +188,10 @@ def test_gcs_run_stops_on_sigint_during_its_start_up(tmp_path: Path) -> None:
     proc = start(["run", str(FIGURE12), "--out", str(out), "--speedup", "5", "--quiet"], log)
     sim = wait_for("the simulator started", lambda: simulator_of(proc.pid), 30.0)
     proc.send_signal(signal.SIGINT)
-    rc, took = stopped_within(proc, 10.0)
+    rc, took, sim_gone = stopped_within(proc, 20.0, sim)
     text = log.read_text()
     assert rc == 128 + signal.SIGINT, text[-2000:]
-    assert took <= 6.0
+    assert sim_gone is not None and sim_gone <= SIM_STOPPED_S and took <= EXITED_S
     assert "gcs: stopped by SIGINT" in text and "Traceback" not in text
     assert not alive(sim)
 
@@ -211,23 +225,23 @@ def test_gcs_serve_stops_on_sigterm_while_running_and_during_start_up(tmp_path: 
     assert sim is not None
     time.sleep(2.0)  # flying
     proc.send_signal(signal.SIGTERM)
-    rc, took = stopped_within(proc, 12.0)
+    rc, took, sim_gone = stopped_within(proc, 20.0, sim)
     text = log.read_text()
     assert rc == 128 + signal.SIGTERM, text[-2000:]
     assert "gcs serve: stopped by SIGTERM (station and vehicles closed)" in text
-    assert took <= 8.0 and not alive(sim)
+    assert sim_gone is not None and sim_gone <= SIM_STOPPED_S and took <= EXITED_S
     no_send_failure_burst(log)
 
     (tmp_path / "b").mkdir()
     proc, url, log = _serve(tmp_path / "b")
     sim = wait_for("the simulator started", lambda: simulator_of(proc.pid), 30.0)
     proc.send_signal(signal.SIGTERM)
-    rc, took = stopped_within(proc, 12.0)
+    rc, took, sim_gone = stopped_within(proc, 20.0, sim)
     text = log.read_text()
     assert rc == 128 + signal.SIGTERM, text[-2000:]
     assert "gcs serve: stopped by SIGTERM during its start-up" in text
     assert "Traceback" not in text
-    assert took <= 8.0 and not alive(sim)
+    assert sim_gone is not None and sim_gone <= SIM_STOPPED_S and took <= EXITED_S
 
 
 def test_gcs_serve_whose_simulator_is_killed_keeps_serving_and_shows_it(tmp_path: Path) -> None:
@@ -252,4 +266,4 @@ def test_gcs_serve_whose_simulator_is_killed_keeps_serving_and_shows_it(tmp_path
         assert proc.poll() is None
     finally:
         proc.send_signal(signal.SIGTERM)
-        stopped_within(proc, 12.0)
+        stopped_within(proc, 20.0)
