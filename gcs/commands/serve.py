@@ -115,10 +115,9 @@ def run_serve(args: argparse.Namespace) -> int:
             raise
     except asyncio.CancelledError:  # a signal during the start-up (see _Server)
         pass
-    if server.stopped_by is not None:
+    if server.stopped_by is not None and not server.started:  # it never served
         name = signal.Signals(server.stopped_by).name
-        when = "" if server.started else " during its start-up"
-        print(f"gcs serve: stopped by {name}{when} (station and vehicles closed)")
+        print(f"gcs serve: stopped by {name} during its start-up (station and vehicles closed)")
         return 128 + server.stopped_by
     if app.state.startup_error is not None:  # the station could not start: one sentence
         raise app.state.startup_error

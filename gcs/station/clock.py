@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import math
 import time
 from dataclasses import replace
 from typing import Protocol
@@ -25,7 +24,6 @@ log = logging.getLogger(__name__)
 MAX_EXTRAPOLATION_S = 10.0
 SILENT_FLEET_WALL_S = 1.0
 MAX_CLOCK_STEP_S = 2.0  # mission seconds one snapshot may step beyond wall time x speed-up
-MAX_LAG_S = 1.0  # mission seconds a vehicle's clock may fall behind the mission clock
 
 
 class MissionClock(Protocol):
@@ -66,9 +64,7 @@ class VehicleClock:
     period times the speed-up, plus that bound once): a vehicle clock that goes back (a reboot)
     or jumps ahead further (a corrupt ``time_boot_ms``) is re-anchored, i.e. that vehicle's time
     goes on from where it was at the wall clock's pace, and the mission clock (and so every
-    other vehicle's link timeout) is not moved by it.  A vehicle whose clock falls more than
-    ``MAX_LAG_S`` behind the mission clock while it sends (a real SITL instance starved of CPU,
-    or one stopped and continued) is re-anchored to the mission clock: its messages are news.
+    other vehicle's link timeout) is not moved by it.
     """
 
     def __init__(self, period_s: float = 0.1, speedup: float = 1.0) -> None:
@@ -117,17 +113,6 @@ class VehicleClock:
                 self._offsets[vid] = tel.time_s - aligned
                 lead = aligned - wall * self.speedup
             lead = max(lead, best_lead)
-        if self._now is not None and self._now - aligned > MAX_LAG_S:
-            # Behind the mission clock while it sends: a simulator process that runs slower
-            # than the others (real SITL instances each have their own clock, and one starved
-            # of CPU falls behind) or was stopped and went on (SIGSTOP / SIGCONT).  What it
-            # sends now is news: re-anchored to the mission clock, else its link would seem
-            # lost (or never come back) while its messages arrive.
-            log.info("%s: its clock is %.1f s behind the mission clock; re-anchored", vid,
-                     self._now - aligned)
-            aligned = self._now
-            self._offsets[vid] = tel.time_s - aligned
-            lead = max(aligned - wall * self.speedup, last[1] if last is not None else -math.inf)
         self._last[vid] = (aligned, lead, wall)
         if self._now is None or aligned > self._now:
             self._now = aligned

@@ -162,7 +162,11 @@ class Mission:
                     speed = math.hypot(tel.velocity_enu_m_s[0], tel.velocity_enu_m_s[1])
                     self._fuel_samples.append((uav, speed, tel.position.z_m, dt))
             uav.tel = tel
-            uav.last_seen_s = tel.time_s
+            # when it was last heard from: its own clock, or the mission's when that is later
+            # (real SITL instances each keep their own clock: one starved of CPU falls behind,
+            # one stopped and continued goes on from where it stopped; what arrives now is
+            # news, else its link would seem lost, or never come back, while it sends)
+            uav.last_seen_s = max(tel.time_s, self.time_s)
         elif tel.vehicle_id in self.convoy.rover_ids:
             self.convoy.on_telemetry(tel)
 

@@ -227,8 +227,8 @@ def test_gcs_serve_stops_on_sigterm_while_running_and_during_start_up(tmp_path: 
     proc.send_signal(signal.SIGTERM)
     rc, took, sim_gone = stopped_within(proc, 20.0, sim)
     text = log.read_text()
-    assert rc == 128 + signal.SIGTERM, text[-2000:]
-    assert "gcs serve: stopped by SIGTERM (station and vehicles closed)" in text
+    assert rc == 0, text[-2000:]  # an operator's (or a service manager's) normal stop
+    assert "gcs serve: stopped (station and vehicles closed)" in text
     assert sim_gone is not None and sim_gone <= SIM_STOPPED_S and took <= EXITED_S
     no_send_failure_burst(log)
 

@@ -77,38 +77,3 @@ def test_late_messages_and_a_long_silence_are_not_taken_for_jumps(wall: FakeWall
     t += 300.0
     assert clock.observe(tel("uav-1", t)).time_s == pytest.approx(t)
 
-
-def test_a_vehicle_whose_clock_falls_behind_is_re_anchored_so_its_messages_count(
-    wall: FakeWall,
-) -> None:
-    """Real SITL instances each keep their own clock: one starved of CPU runs slower, one that
-    was stopped (SIGSTOP) goes on from where it stopped.  Its messages arrive now, so they are
-    stamped within MAX_LAG_S of the mission clock (else its link would seem lost for good)."""
-    clock = VehicleClock(0.1, speedup=4.0)
-    t1 = t2 = 20.0
-    for _ in range(200):  # uav-2 runs at 0.8 of uav-1's pace
-        clock.observe(tel("uav-1", t1))
-        got = clock.observe(tel("uav-2", t2)).time_s
-        assert clock.now_s() - got <= clock_module.MAX_LAG_S + 1e-9
-        t1 += 0.1
-        t2 += 0.08
-        wall.t += 0.025
-    assert t1 - t2 > 3.0  # without the re-anchor it would lag 4 s: past the link timeout
-    # uav-2 stopped for 20 s of mission time (uav-1 goes on), then continues where it stopped
-    for _ in range(200):
-        clock.observe(tel("uav-1", t1))
-        t1 += 0.1
-        wall.t += 0.025
-    back = clock.observe(tel("uav-2", t2 + 0.08)).time_s
-    assert clock.now_s() - clock.period_s - 1e-9 <= back <= clock.now_s()
-    nxt = clock.observe(tel("uav-2", t2 + 0.16)).time_s
-    assert nxt == pytest.approx(back + 0.08)  # and on at its own pace from there
-
-
-def test_vehicles_on_one_clock_are_never_re_anchored(wall: FakeWall) -> None:
-    clock = VehicleClock(0.1, speedup=10.0)
-    for i in range(300):
-        for vid in ("uav-1", "uav-2", "rover-1"):
-            t = 5.0 + 0.1 * i
-            assert clock.observe(tel(vid, t)).time_s == pytest.approx(t)
-        wall.t += 0.01
