@@ -298,6 +298,9 @@ class StationBridge:
     async def command(self, kind: CommandKind) -> MissionSnapshot:
         return await self._on_station(lambda: self._station.command(kind))
 
+    async def release_uav(self, uav_id: str) -> MissionSnapshot:
+        return await self._on_station(lambda: self._station.release_uav(uav_id))
+
 
 @dataclass(eq=False)
 class _Write(Generic[T]):

@@ -96,6 +96,7 @@ class UavPublic(BaseModel):
     energy_used_wh: float | None
     battery_remaining_frac: float | None
     assigned_threat_id: str | None
+    taken_over: bool  # its mode was changed from outside; POST /api/fleet/{id}/release
 
 
 class ConvoyPublic(BaseModel):

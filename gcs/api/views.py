@@ -25,6 +25,7 @@ from gcs.station.state import (
     MissionSnapshot,
     ProtectionStatus,
     Threat,
+    UavRole,
     UavState,
 )
 
@@ -102,6 +103,7 @@ def uav_view(u: UavState, c: Coords) -> dict[str, Any]:
         "energy_used_wh": _finite(u.energy_used_wh),
         "battery_remaining_frac": _finite(u.battery_remaining_frac),
         "assigned_threat_id": u.assigned_threat_id,
+        "taken_over": u.role == UavRole.TAKEN_OVER,
     }
 
 

@@ -142,3 +142,9 @@ class MissionFacade(Protocol):
         launch.  Returns the snapshot after it was applied.  ``InputError`` if the command
         does not apply in the current phase (e.g. start-escort twice)."""
         ...
+
+    async def release_uav(self, uav_id: str) -> MissionSnapshot:
+        """Give a UAV taken over from outside (``taken-over``, see :mod:`gcs.station.takeover`)
+        back to the station: it flies back to the convoy and rejoins.  ``InputError`` for an
+        unknown UAV or one that is not taken over."""
+        ...

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from gcs.geo import EnuPoint
-from gcs.station import guidance, operator, safety
+from gcs.station import guidance, operator, safety, takeover
 from gcs.station.actions import Hold, Launch, ReturnToLaunch, VehicleCommand
 from gcs.station.config import MissionConfig
 from gcs.station.convoy import ConvoyTracker
@@ -109,6 +109,7 @@ class Mission:
         self._fuel_samples: list[tuple[UavRecord, float, float, float]] = []
         self.uploads = RouteUploads()  # the route on the rovers (gcs.station.reroute)
         self.resuming = False  # set by gcs.station.resume until the fleet has reported
+        self.takeovers = takeover.TakeoverWatch(config.uav_kind)  # modes changed from outside
 
     # ---- plumbing ----------------------------------------------------------------------------
 
@@ -185,12 +186,16 @@ class Mission:
     def operator_command(self, kind: CommandKind) -> None:
         operator.operator_command(self, kind)
 
+    def release_uav(self, uav_id: str) -> None:
+        takeover.release(self, uav_id)
+
     # ---- the clock -------------------------------------------------------------------------
 
     def tick(self, now_s: float) -> None:
         self.time_s = max(self.time_s, now_s)
         self._integrate_fuel()
         safety.check_links(self)
+        takeover.check(self)
         self.convoy.update(self.time_s)
         if self.resuming:
             self._resume_progress()

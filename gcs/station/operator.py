@@ -137,7 +137,7 @@ def operator_command(m: Mission, kind: CommandKind) -> None:
         m._set_phase(MissionPhase.ESCORTING)
     elif kind == CommandKind.RETURN_ALL:
         for uav in m.uavs.values():
-            if uav.role not in (UavRole.STANDBY, UavRole.LOST):
+            if uav.role not in (UavRole.STANDBY, UavRole.LOST, UavRole.TAKEN_OVER):
                 m._send_home(uav, "operator's return-all")
         m._set_phase(MissionPhase.RETURNING)
     m._save_meta()

@@ -55,7 +55,7 @@ def check_fuel(m: Mission) -> None:
     cfg = m.config
     limit = (1.0 - cfg.fuel_reserve_frac) * cfg.fuel_capacity_kg
     for uav in m.uavs.values():
-        if uav.role in (*_NOT_FLYING, UavRole.LOST) or uav.fuel_used_kg < limit:
+        if uav.role in (*_NOT_FLYING, UavRole.LOST, UavRole.TAKEN_OVER) or uav.fuel_used_kg < limit:
             continue
         m.emit(EventKind.FUEL_RESERVE,
                f"{uav.uav_id} reached its fuel reserve ({uav.fuel_used_kg:.3f} of "

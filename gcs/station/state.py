@@ -30,6 +30,7 @@ class UavRole(StrEnum):
     INSPECTING = "inspecting"  # within the inspection radius, dwelling for the inspection time
     RETURNING = "returning"  # flying at Va back to the convoy after an inspection
     LOST = "lost"  # link lost: out of protection and dispatch
+    TAKEN_OVER = "taken-over"  # its mode was changed from outside: not commanded until released
     RETURNING_TO_LAUNCH = "returning-to-launch"  # fuel reserve reached or operator's return-all
 
 
@@ -103,6 +104,8 @@ class EventKind(StrEnum):
     GEOFENCE_CLAMPED = "geofence-clamped"
     VEHICLE_ERROR = "vehicle-error"
     STATION_RESUMED = "station-resumed"
+    TAKEOVER = "takeover"  # a UAV's mode was changed from outside (gcs.station.takeover)
+    RELEASED = "released"  # the operator released a taken-over UAV to the station
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,7 @@ from collections.abc import AsyncIterator, Callable, Mapping, Sequence
 
 from gcs.errors import GcsError, InputError, StoreError, VehicleError
 from gcs.geo import EnuPoint, LocalFrame
+from gcs.station import takeover
 from gcs.station.actions import (
     Follow,
     Hold,
@@ -89,6 +90,7 @@ class Station:
         self._side_tasks: set[asyncio.Task[None]] = set()  # holds run beside a busy worker
         self.ticks = 0
         self.setpoints_sent: dict[str, int] = dict.fromkeys(self.vehicles, 0)
+        takeover.use_clock(mission, getattr(clock, "speedup", None))
         if resume:
             restore_mission(mission, store.load())
             self._commit()
@@ -182,6 +184,17 @@ class Station:
             raise
 
     async def _execute(self, vehicle: Vehicle, cmd: VehicleCommand) -> None:
+        if takeover.blocks(self.mission, cmd):  # somebody else flies it until it is released
+            log.debug("%s: taken over; %s not sent", vehicle.vehicle_id, type(cmd).__name__)
+            return
+        takeover.command_sent(self.mission, cmd)
+        ok = False
+        try:
+            ok = await self._execute_sent(vehicle, cmd)
+        finally:
+            takeover.command_ended(self.mission, cmd, ok)
+
+    async def _execute_sent(self, vehicle: Vehicle, cmd: VehicleCommand) -> bool:
         timeout = SETPOINT_TIMEOUT_S if isinstance(cmd, Follow) else COMMAND_TIMEOUT_S
         try:
             async with asyncio.timeout(timeout):
@@ -206,15 +219,17 @@ class Station:
         except (VehicleError, TimeoutError) as exc:
             if isinstance(cmd, Follow):
                 log.debug("%s: setpoint failed: %s", vehicle.vehicle_id, exc)
-                return
+                return False
             async with self._lock:
                 self.mission.on_command_failed(cmd, str(exc) or "timed out")
                 self._commit_or_log()
+            return False
         else:
             if not isinstance(cmd, Follow):
                 async with self._lock:
                     self.mission.on_command_done(cmd)
                     self._commit_or_log()
+        return True
 
     def _commit(self) -> None:
         """Persist what the mission produced, then publish events and queue commands.
@@ -391,6 +406,12 @@ class Station:
             raise InputError(f"unknown command {kind!r}: use one of {names}") from None
         async with self._lock:
             self.mission.operator_command(kind)
+            self._commit()
+            return self.mission.snapshot()
+
+    async def release_uav(self, uav_id: str) -> MissionSnapshot:
+        async with self._lock:
+            self.mission.release_uav(uav_id)
             self._commit()
             return self.mission.snapshot()
 

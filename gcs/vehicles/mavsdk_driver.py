@@ -42,6 +42,11 @@ KIND_OF_MAVSDK_VEHICLE = {
 }
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAVLINK_MSG_ID_MISSION_CURRENT = 42
+MAVLINK_MSG_ID_HEARTBEAT = 0
+# The mode is in the heartbeat: at ArduPilot's 1 Hz a mode changed from outside (a pilot, another
+# ground station) could take a second to show; the station must notice it within one
+# (gcs.station.takeover).
+HEARTBEAT_RATE_HZ = 4.0
 SLOW_RATE_HZ = 1.0
 HEALTH_POLL_S = 0.25
 IDENTIFY_TIMEOUT_S = 3.0  # heartbeats come at 1 Hz
@@ -188,6 +193,9 @@ class MavsdkVehicle:
         calls.append(link.command_long(
             MAV_CMD_SET_MESSAGE_INTERVAL, (MAVLINK_MSG_ID_MISSION_CURRENT, 1e6 / SLOW_RATE_HZ),
             "setting the mission progress rate"))
+        calls.append(link.command_long(
+            MAV_CMD_SET_MESSAGE_INTERVAL, (MAVLINK_MSG_ID_HEARTBEAT, 1e6 / HEARTBEAT_RATE_HZ),
+            "setting the heartbeat rate"))
         for outcome in await asyncio.gather(*calls, return_exceptions=True):
             if isinstance(outcome, Exception):  # a vehicle may refuse one; health tells later
                 logger.warning("%s: %s", self.vehicle_id, outcome)

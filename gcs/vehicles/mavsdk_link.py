@@ -31,7 +31,7 @@ from mavsdk.plugins.offboard import Offboard, PositionNedYaw, VelocityNedYaw
 from mavsdk.plugins.param import Param, ParamError, ParamResult
 from mavsdk.plugins.telemetry import Telemetry as TelemetryPlugin
 
-from gcs.errors import VehicleError, VehicleTimeout
+from gcs.errors import CommandRejected, VehicleError, VehicleTimeout
 from gcs.geo import GeoPoint, LocalFrame
 from gcs.vehicles import mavsdk_errors
 from gcs.vehicles.ardupilot import FirmwareStrategy, MissionItemSpec, same_mission
@@ -69,6 +69,7 @@ class MavsdkLink:
         self._cache = cache
         self.ned_origin = LocalFrame(frame.origin)  # the vehicle's LOCAL_NED origin (see connect)
         self.offboard_started = False
+        self._guided_shown = False  # the heartbeat showed GUIDED since offboard was started
         self._offboard_start: asyncio.Task[None] | None = None
         self._offboard_error: VehicleError | None = None
         self._closed = False
@@ -184,17 +185,27 @@ class MavsdkLink:
         enu = origin.to_enu(self._frame.to_geo(setpoint.position))
         ve, vn, vu = setpoint.velocity_enu_m_s
         offboard = self.offboard
-        # Storing and sending a setpoint does not wait for the vehicle: call it in place (a hop
-        # through the pool costs more than the call and adds jitter at 10 Hz x many UAVs).
-        self.call_now("sending a setpoint", offboard.set_position_velocity_ned,
-                      PositionNedYaw(enu.y_m, enu.x_m, -enu.z_m, yaw_deg),
-                      VelocityNedYaw(vn, ve, -vu, yaw_deg))
         strategy = self._strategy
         in_guided = self.latest is not None and self.latest.mode == strategy.mode_name(
             strategy.guided_mode)
         failed, self._offboard_error = self._offboard_error, None
         if failed is not None:
             raise failed
+        if in_guided:
+            self._guided_shown = self.offboard_started
+        elif self.offboard_started and self._guided_shown and self.latest is not None:
+            # It left GUIDED, and not by a command of ours (hold, return and mission start
+            # clear offboard_started first): somebody else took it over.  Not taken back in
+            # this setpoint: the station sees the mode in the same telemetry and stops sending
+            # (gcs.station.takeover); a later setpoint (the station's own) starts offboard again.
+            self.offboard_started = self._guided_shown = False
+            raise CommandRejected(f"not taking it back into GUIDED from {self.latest.mode}: its "
+                                  "mode was changed from outside", vehicle=self._vehicle_id)
+        # Storing and sending a setpoint does not wait for the vehicle: call it in place (a hop
+        # through the pool costs more than the call and adds jitter at 10 Hz x many UAVs).
+        self.call_now("sending a setpoint", offboard.set_position_velocity_ned,
+                      PositionNedYaw(enu.y_m, enu.x_m, -enu.z_m, yaw_deg),
+                      VelocityNedYaw(vn, ve, -vu, yaw_deg))
         if not (self.offboard_started and in_guided) and self._offboard_start is None:
             # Starting offboard waits for the vehicle's answer: do it beside the setpoints (one
             # start at a time) so that a setpoint never waits, and a station can send every
@@ -205,7 +216,7 @@ class MavsdkLink:
     async def _start_offboard(self) -> None:
         try:
             await self.call("starting offboard (GUIDED)", self.offboard.start)
-            self.offboard_started = True
+            self.offboard_started, self._guided_shown = True, False
         except VehicleError as exc:
             self._offboard_error = exc  # raised by the next setpoint
         except Exception:  # not MAVSDK's: say so, the next setpoint tries again

@@ -8,7 +8,9 @@ owner (``SimulatedWorld.step``), and every vehicle then offers one telemetry sna
 Fault switches (per vehicle, settable at any time): ``link_lost`` (no telemetry, commands raise
 :class:`~gcs.errors.LinkLost`), ``stalled`` (the vehicle freezes: no telemetry, it stops moving
 and commands raise :class:`~gcs.errors.VehicleTimeout`), ``deny_commands`` (commands raise
-:class:`~gcs.errors.CommandRejected`).
+:class:`~gcs.errors.CommandRejected`), and :meth:`SimulatedVehicle.switch_mode_from_outside`
+(another ground station or a pilot changes its mode: it holds where it is, and the next setpoint
+is refused, as the MAVSDK driver refuses to take a vehicle back into GUIDED by itself).
 """
 
 from __future__ import annotations
@@ -82,6 +84,7 @@ class SimulatedVehicle:
         self.link_lost = False
         self.stalled = False
         self.deny_commands = False
+        self._outside_mode = False  # see switch_mode_from_outside
         self._mission: list[EnuPoint] = []
         self._mission_speed_m_s: float | None = None
         self._mission_item = 0
@@ -157,6 +160,13 @@ class SimulatedVehicle:
     def kind(self) -> VehicleKind:
         return self._kind
 
+    def switch_mode_from_outside(self, mode: str) -> None:
+        """Fault switch: somebody else switched the vehicle to ``mode`` (e.g. LOITER)."""
+        self.mode = mode
+        self._outside_mode = True
+        s = self.state
+        self.target = physics.Hold(s.x_m, s.y_m, s.alt_m)
+
     def _check(self, what: str) -> None:
         if self.link_lost:
             raise LinkLost(f"no link; cannot {what}", vehicle=self._id)
@@ -189,6 +199,10 @@ class SimulatedVehicle:
 
     async def follow(self, setpoint: Setpoint) -> None:
         self._check("setpoint")
+        if self._outside_mode:
+            self._outside_mode = False
+            raise CommandRejected(f"not taking it back into GUIDED from {self.mode} (changed "
+                                  "from outside)", vehicle=self._id)
         self.mode = "GUIDED"
         if isinstance(setpoint, PositionVelocitySetpoint):
             x, y, z = self._local(setpoint.position)

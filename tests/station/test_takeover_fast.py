@@ -1,0 +1,111 @@
+"""Takeover on the fast path: a UAV switched to LOITER from outside mid-escort is left alone.
+
+The in-process simulated vehicle's mode is changed the way another ground station would change
+it (the vehicle now holds where it is, in LOITER); the station must notice it within a second of
+mission time, send it nothing more, re-phase the team without it, and take it back only when the
+operator releases it.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from gcs.errors import InputError
+from gcs.geo import EnuPoint
+from gcs.station.actions import Follow, Launch, ReturnToLaunch
+from gcs.station.mission import Mission
+from gcs.station.scenario_run import build_fast_station, start_escort
+from gcs.station.state import EventKind, UavRole
+from gcs.station.takeover import TRANSITION_S, TakeoverWatch
+from gcs.vehicles.base import PositionVelocitySetpoint, VehicleKind
+
+from .conftest import scenario_with
+
+SETPOINT = Follow("u", PositionVelocitySetpoint(EnuPoint(0.0, 0.0, 30.0)))
+
+
+def test_the_watch_tells_the_stations_modes_from_outside_ones() -> None:
+    w = TakeoverWatch(VehicleKind.COPTER)
+    assert not w.is_outside("u", "STABILIZE", 0.0)  # never commanded: nothing to judge
+    w.sent("u", Launch("u", 30.0), 1.0, "STABILIZE")
+    assert not w.is_outside("u", "STABILIZE", 20.0)  # the launch is under way
+    assert not w.is_outside("u", "GUIDED", 21.0)
+    w.ended("u", Launch("u", 30.0), 25.0)
+    assert w.is_outside("u", "STABILIZE", 26.0)  # GUIDED showed: back to STABILIZE is not ours
+    assert w.is_outside("u", "LOITER", 26.0)
+    w.sent("u", SETPOINT, 27.0, "GUIDED")
+    assert not w.is_outside("u", "GUIDED", 27.1)
+    w.sent("u", ReturnToLaunch("u"), 30.0, "GUIDED")
+    assert not w.is_outside("u", "GUIDED", 30.5)  # the RTL is under way
+    w.ended("u", ReturnToLaunch("u"), 31.0)
+    assert not w.is_outside("u", "GUIDED", 31.0 + TRANSITION_S)  # not shown yet: in transition
+    assert w.is_outside("u", "GUIDED", 31.1 + TRANSITION_S)  # ... but not forever
+    assert not w.is_outside("u", "RTL", 40.0)
+    assert w.is_outside("u", "LAND", 40.0)  # RTL -> LAND was not asked for (a failsafe)
+    w.sent("u", Launch("u", 30.0), 50.0, "LAND")
+    w.ended("u", Launch("u", 30.0), 51.0, ok=False)  # refused: it stays in LAND, as it was
+    assert not w.is_outside("u", "LAND", 60.0) and w.is_outside("u", "LOITER", 60.0)
+    plane = TakeoverWatch(VehicleKind.PLANE)
+    plane.sent("p", Launch("p", 50.0), 0.0, "MANUAL")
+    assert not plane.is_outside("p", "TAKEOFF", 5.0) and not plane.is_outside("p", "GUIDED", 9.0)
+
+
+async def test_a_uav_taken_over_mid_escort_is_left_alone_until_released(tmp_path: Path) -> None:
+    s = scenario_with("figure12", {"uav_count = 2": "uav_count = 3"})
+    run = build_fast_station(s, tmp_path / "m.sqlite")
+    station = run.station
+    log: dict[str, float] = {}
+    sent_at_takeover: list[int] = []
+
+    def pilot(m: Mission, now: float) -> None:
+        escorting = [u for u in m.uavs.values() if u.role == UavRole.ESCORTING]
+        if "switched" not in log and m.formed_time_s is not None and len(escorting) == 3 and (
+                now - m.formed_time_s > 20.0):
+            uav = escorting[0]
+            log["switched"], log["uav"] = now, 0.0
+            victim.append(uav.uav_id)
+            run.vehicles[uav.uav_id].switch_mode_from_outside("LOITER")
+        if victim and "taken" not in log and m.uavs[victim[0]].role == UavRole.TAKEN_OVER:
+            log["taken"] = now
+            sent_at_takeover.append(station.setpoints_sent[victim[0]])
+        if "taken" in log and "released" not in log:
+            assert run.vehicles[victim[0]].mode == "LOITER"  # nobody switched it back
+            assert station.setpoints_sent[victim[0]] == sent_at_takeover[0]
+            if now - log["taken"] > 30.0:
+                log["released"] = now
+                m.release_uav(victim[0])
+        if "released" in log and m.uavs[victim[0]].role == UavRole.ESCORTING:
+            log.setdefault("rejoined", now)
+
+    victim: list[str] = []
+    station.hooks.append(pilot)
+    await start_escort(station)
+    await station.run()
+    (uid,) = victim
+    assert log["taken"] - log["switched"] <= 1.0  # noticed within a second of mission time
+    events = station.events(limit=1000)
+    (taken,) = [e for e in events if e.kind == EventKind.TAKEOVER]
+    assert taken.data == {"uav_id": uid, "mode": "LOITER", "role": "escorting"}
+    teams_while_taken = [e.data["team"] for e in events
+                         if e.kind == EventKind.PROTECTION_REPLANNED
+                         and log["taken"] <= e.time_s < log["released"]]
+    assert teams_while_taken and all(uid not in t for t in teams_while_taken)
+    assert [e.data["uav_id"] for e in events if e.kind == EventKind.RELEASED] == [uid]
+    assert "rejoined" in log, "the released UAV did not rejoin the escort"
+    later = [e.data["team"] for e in events
+             if e.kind == EventKind.PROTECTION_REPLANNED and e.time_s >= log["rejoined"]]
+    assert later and uid in later[0]
+    assert station.setpoints_sent[uid] > sent_at_takeover[0]
+    assert run.vehicles[uid].mode == "GUIDED"
+    with pytest.raises(InputError, match="not taken over"):
+        station.mission.release_uav(uid)
+
+
+async def test_a_normal_run_has_no_takeover(tmp_path: Path) -> None:
+    run = build_fast_station(scenario_with("figure12"), tmp_path / "m.sqlite")
+    await start_escort(run.station)
+    await run.station.run()
+    kinds = {e.kind for e in run.station.events(limit=1000)}
+    assert EventKind.INSPECTION_RESULT in kinds and EventKind.TAKEOVER not in kinds
