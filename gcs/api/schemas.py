@@ -110,6 +110,7 @@ class UavPublic(BaseModel):
     task_eta_s: float | None = Field(
         default=None, description="seconds until it gets there (dash at Va; the inspection's "
         "time left while inspecting)")
+    taken_over: bool  # its mode was changed from outside; POST /api/fleet/{id}/release
 
 
 class ConvoyPublic(BaseModel):
