@@ -99,11 +99,8 @@ class StationBridge:
         self._published: tuple[int, MissionSnapshot] = (0, station.mission.snapshot())
         self._threats: tuple[int, dict[str, Threat]] = (-1, {})
         self.closed = False
-        cfg = station.mission.config  # read-only: the dashboard's fixed numbers
-        self.facts = StationFacts(
-            detection_range_m=cfg.detection_range_m, dash_speed_m_s=cfg.dash_speed_m_s,
-            fuel_reserve_frac=cfg.fuel_reserve_frac, inspection_time_s=cfg.inspection_time_s,
-            uav_kind=cfg.uav_kind.value)
+        # read-only: the dashboard's fixed numbers (defaults for a mission without a config)
+        self.facts = StationFacts.of(getattr(station.mission, "config", None))
         self.coverage = CoverageWindow()  # covered or not at each tick (the last minute's share)
 
     # ---- the station thread's side --------------------------------------------------------

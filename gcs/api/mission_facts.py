@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 from gcs.geo import EnuPoint
 from gcs.planner.route import Route
+from gcs.station.config import MissionConfig
 from gcs.station.state import MissionPhase, MissionSnapshot, Threat, ThreatState, UavRole, UavState
 
 COVERAGE_WINDOW_S = 60.0
@@ -38,6 +39,14 @@ class StationFacts:
     fuel_reserve_frac: float = 0.2
     inspection_time_s: float = 10.0
     uav_kind: str = "copter"
+
+    @classmethod
+    def of(cls, cfg: MissionConfig | None) -> StationFacts:
+        if cfg is None:
+            return cls()
+        return cls(detection_range_m=cfg.detection_range_m, dash_speed_m_s=cfg.dash_speed_m_s,
+                   fuel_reserve_frac=cfg.fuel_reserve_frac,
+                   inspection_time_s=cfg.inspection_time_s, uav_kind=cfg.uav_kind.value)
 
 
 class CoverageWindow:
