@@ -84,8 +84,9 @@ def uav_task(u: UavState, snap: MissionSnapshot, facts: StationFacts
     """``(task, target, eta_s)``: what the UAV does now in a few words, toward what (a threat
     id, "convoy" or "home"), and the seconds until it gets there (at Va for dashes; the
     inspection's time left while inspecting), or None."""
-    threats = {t.threat_id: t for t in snap.threats}
-    t = threats.get(u.assigned_threat_id) if u.assigned_threat_id else None
+    t = None
+    if u.assigned_threat_id:
+        t = next((x for x in snap.threats if x.threat_id == u.assigned_threat_id), None)
     if u.role == UavRole.DISPATCHED and t is not None:
         return (f"to threat {t.threat_id}", t.threat_id,
                 _eta(u.position.distance_xy_m(t.position), facts.dash_speed_m_s))
@@ -121,18 +122,31 @@ class RouteCache:
         return self._route
 
 
-def threat_wait(t: Threat, snap: MissionSnapshot, facts: StationFacts, route: Route | None
-                ) -> tuple[bool, float | None, str | None]:
-    """``(awaiting_verdict, ahead_m, waiting_reason)`` of a threat: whether the station waits
-    for the operator's verdict on it (inspected, no UAV over it any more), how far ahead of the
-    convoy along its route it is (None off the route's span or behind), and why an open
-    threat waits, in the operator's words (None when it does not wait)."""
-    ahead: float | None = None
-    if route is not None:
-        arc, _off = route.project([[t.position.x_m, t.position.y_m]])
-        a = float(arc[0]) - snap.convoy.progress_m
-        ahead = round(a, 1) if a >= 0.0 and math.isfinite(a) else None
-    busy = {u.assigned_threat_id for u in snap.uavs if u.assigned_threat_id}
+def distances_ahead_m(threats: list[Threat], snap: MissionSnapshot, route: Route | None
+                      ) -> list[float | None]:
+    """How far ahead of the convoy along its route each threat is (one vectorised projection);
+    None behind it or without a route."""
+    if route is None or not threats:
+        return [None] * len(threats)
+    arc, _off = route.project([[t.position.x_m, t.position.y_m] for t in threats])
+    out: list[float | None] = []
+    for a in arc.tolist():
+        d = a - snap.convoy.progress_m
+        out.append(round(d, 1) if d >= 0.0 and math.isfinite(d) else None)
+    return out
+
+
+def busy_threats(snap: MissionSnapshot) -> set[str]:
+    """Threats a UAV is flying to or over now."""
+    return {u.assigned_threat_id for u in snap.uavs if u.assigned_threat_id}
+
+
+def threat_wait(t: Threat, snap: MissionSnapshot, facts: StationFacts, ahead: float | None,
+                busy: set[str]) -> tuple[bool, str | None]:
+    """``(awaiting_verdict, waiting_reason)`` of a threat ``ahead`` metres ahead of the convoy
+    (:func:`distances_ahead_m`): whether the station waits for the operator's verdict on it
+    (inspected, no UAV over it any more: not in ``busy``), and why an open threat waits, in
+    the operator's words (None when it does not wait)."""
     awaiting = t.state == ThreatState.INSPECTING and t.threat_id not in busy
     d = facts.detection_range_m
     reason: str | None = None
@@ -155,4 +169,4 @@ def threat_wait(t: Threat, snap: MissionSnapshot, facts: StationFacts, route: Ro
             last = snap.last_decision
             why = last.reason if last is not None and last.threat_id == t.threat_id else None
             reason = f"waiting for a free UAV{': ' + why if why else ''}"
-    return awaiting, ahead, reason
+    return awaiting, reason

@@ -20,6 +20,8 @@ from gcs.api.mission_facts import (
     CoverageWindow,
     RouteCache,
     StationFacts,
+    busy_threats,
+    distances_ahead_m,
     threat_wait,
     uav_task,
 )
@@ -186,9 +188,19 @@ class SnapshotView:
         self.coverage = coverage or CoverageWindow()
         self._route = RouteCache()
 
+    def threats_extras(self, threats: Sequence[Threat], s: MissionSnapshot
+                       ) -> list[dict[str, Any]]:
+        """The dashboard's fields of each threat (:func:`~gcs.api.mission_facts.threat_wait`)."""
+        aheads = distances_ahead_m(list(threats), s, self._route.get(s.convoy.route))
+        busy = busy_threats(s)
+        out = []
+        for t, ahead in zip(threats, aheads, strict=True):
+            awaiting, reason = threat_wait(t, s, self.facts, ahead, busy)
+            out.append({"awaiting_verdict": awaiting, "ahead_m": ahead, "waiting_reason": reason})
+        return out
+
     def threat_extras(self, t: Threat, s: MissionSnapshot) -> dict[str, Any]:
-        awaiting, ahead, reason = threat_wait(t, s, self.facts, self._route.get(s.convoy.route))
-        return {"awaiting_verdict": awaiting, "ahead_m": ahead, "waiting_reason": reason}
+        return self.threats_extras([t], s)[0]
 
     def snapshot(self, s: MissionSnapshot) -> dict[str, Any]:
         cv = s.convoy
@@ -214,8 +226,8 @@ class SnapshotView:
             "uavs": [{**uav_view(u, c), **uav_extras(u, s, self.facts)}
                      for u, c in zip(s.uavs, cs[:n_u], strict=True)],
             "convoy": convoy_view(cv, convoy_c, route_c, orig_c),
-            "threats": [{**threat_view(t, c), **self.threat_extras(t, s)}
-                        for t, c in zip(threats, threat_c, strict=True)],
+            "threats": [{**threat_view(t, c), **x} for t, c, x in zip(
+                threats, threat_c, self.threats_extras(threats, s), strict=True)],
             "protection": protection,
             "last_decision": decision_view(s.last_decision) if s.last_decision else None,
         }

@@ -44,8 +44,8 @@ async def list_threats(facade: FacadeDep, view: ViewDep,
     threats = [t for t in snap.threats if state is None or t.state == state]
     threats = threats[offset:offset + limit]
     coords = view.geo.coords([t.position for t in threats])
-    return JsonBody([{**threat_view(t, c), **view.threat_extras(t, snap)}
-                     for t, c in zip(threats, coords, strict=True)])
+    return JsonBody([{**threat_view(t, c), **x} for t, c, x in zip(
+        threats, coords, view.threats_extras(threats, snap), strict=True)])
 
 
 @router.get("/{threat_id}", response_model=ThreatPublic, dependencies=[ReadAuth],
