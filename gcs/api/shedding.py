@@ -16,7 +16,9 @@ with ``503`` problem+json and ``Retry-After``.  Reads are shed first: a write (P
 DELETE) is refused only at twice both limits, and a request that was let in, read or write, is
 always served to the end (an accepted write is persisted and answered, never dropped).
 ``/api/health`` is never shed (it is how one sees the overload), nor the WebSocket stream (a
-subscriber costs one shared serialisation per tick, :mod:`gcs.api.snapshot_cache`).
+subscriber costs one shared serialisation per tick, :mod:`gcs.api.snapshot_cache`), nor the
+page's own files (``/``, ``/static/...``, ``/docs`` and its assets, the schema): static bytes,
+and a browser does not retry a script it was refused, so a shed one left the page dead.
 """
 
 from __future__ import annotations
@@ -32,7 +34,8 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 log = logging.getLogger(__name__)
 
 READ_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
-NEVER_SHED = frozenset({"/api/health"})
+NEVER_SHED = frozenset({"/api/health", "/", "/docs", "/openapi.json"})
+NEVER_SHED_PREFIXES = ("/static/", "/docs-assets/")
 WRITE_FACTOR = 2.0  # writes are shed only at this multiple of both limits
 BUSY_SHARE = 0.25  # the loop-lag limit applies once requests take this share of the loop
 BUSY_TAU_S = 0.5  # the time constant of that share (an exponentially decaying sum)
@@ -77,7 +80,8 @@ class LoadShedder:
         return None
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http" or scope.get("path") in NEVER_SHED:
+        path = scope.get("path", "")
+        if scope["type"] != "http" or path in NEVER_SHED or path.startswith(NEVER_SHED_PREFIXES):
             await self.app(scope, receive, send)
             return
         write = scope.get("method", "GET") not in READ_METHODS

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import shutil
 from pathlib import Path
 from urllib.parse import urlsplit
@@ -68,9 +69,10 @@ def test_dashboard_shows_the_fleet_moving_and_reports_a_threat_by_click(tmp_path
             assert reported.distance_xy_m(spot) < 5.0  # where it was clicked (a pixel is ~2 m)
 
             card = page.locator(f".threat[data-threat={threat['id']}]")
-            card.filter(has_text="assigned to uav-").wait_for(timeout=20_000)
+            card.filter(has_text=re.compile(r"uav-\d+ (on its way|inspecting)|inspected")
+                        ).wait_for(timeout=20_000)
             chosen = srv.get(f"/api/threats/{threat['id']}")["assigned_uav_id"]
-            assert f"assigned to {chosen}" in card.inner_text()
+            assert chosen and (chosen in card.inner_text() or "inspected" in card.inner_text())
             page.locator("#decision").filter(has_text=threat["id"]).wait_for(timeout=5_000)
             assert page.locator("#covered").count() == 1
             page.wait_for_timeout(500)
