@@ -21,6 +21,7 @@ from gcs.geo import EnuPoint, GeoPoint, LocalFrame
 
 TOKEN = "test-operator-token-0123456789"
 START_TIMEOUT_S = 30.0
+SHED_RETRY_S = 10.0
 
 
 def free_port() -> int:
@@ -41,7 +42,14 @@ class Server:
         return {"Authorization": f"Bearer {TOKEN}"}
 
     def get(self, path: str, **kw: Any) -> Any:
+        """GET, retried (at most 10 s) while the server sheds load with 503 + Retry-After, as a
+        client is told to: on a busy CI machine reads are shed now and then."""
+        deadline = time.monotonic() + SHED_RETRY_S
         r = self.client.get(path, **kw)
+        while r.status_code == 503 and "retry-after" in r.headers and (
+                time.monotonic() < deadline):
+            time.sleep(0.5)
+            r = self.client.get(path, **kw)
         assert r.status_code == 200, r.text
         return r.json()
 

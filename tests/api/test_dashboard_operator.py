@@ -91,14 +91,7 @@ LONELIEST_UAV = """() => {
 
 
 def get(srv: Server, path: str) -> Any:
-    """GET with the retry a 503 asks for (the load shedder under a loaded CI machine)."""
-    for _ in range(20):
-        r = srv.client.get(path, headers=srv.auth)
-        if r.status_code != 503:
-            assert r.status_code == 200, r.text
-            return r.json()
-        time.sleep(0.5)
-    raise AssertionError(f"GET {path}: 503 for 10 s")
+    return srv.get(path, headers=srv.auth)  # retried while the server sheds load
 
 
 def open_page(browser: Any, srv: Server, problems: list[str]) -> Any:
