@@ -373,8 +373,29 @@ def test_team_short_and_a_link_cut_raise_alerts(tmp_path: Path, browser: Any, sh
     assert not problems, problems
 
 
-def test_docs_render_every_route_offline(tmp_path: Path, browser: Any, shots: Path) -> None:
+def test_docs_render_every_route_offline_and_a_takeover_offers_release(
+        tmp_path: Path, browser: Any, shots: Path) -> None:
+    """/docs from the vendored Swagger UI 5; and (the pilot-takeover branch adds the field) a
+    fleet entry with ``taken_over`` raises an alert with a "Release to station" button that
+    posts to ``/api/fleet/{id}/release``, while a snapshot without the field raises none."""
     with running_server(tmp_path, speedup=5.0, env=FAST) as srv:
+        problems: list[str] = []
+        page = open_page(browser, srv, problems)
+        assert page.locator("#alerts .alert[data-key^='takeover:']").count() == 0
+        posted: list[str] = []
+        page.on("request", lambda req: posted.append(req.url) if req.method == "POST" else None)
+        page.evaluate("""() => {
+          const s = structuredClone(window.gcsState.snapshot);
+          s.uavs[0].taken_over = true;
+          window.gcsAlerts.fromSnapshot(s, (m, p) => fetch(p, {method: m}));
+        }""")
+        uid = get(srv, "/api/fleet")[0]["id"]
+        taken = alert(page, f"takeover:{uid}")
+        assert "taken over" in taken.inner_text()
+        taken.locator("button", has_text="Release to station").click()
+        page.wait_for_timeout(500)
+        assert any(u.endswith(f"/api/fleet/{uid}/release") for u in posted), posted
+        assert not problems, problems
         schema = get(srv, "/openapi.json")
         assert schema["openapi"].startswith("3.1")
         expected = {(m.upper(), path) for path, ops in schema["paths"].items() for m in ops}
