@@ -81,9 +81,11 @@ def _table(args: argparse.Namespace) -> None:
     load0 = _load()
     rows, wall = _sweep(tables.exact_row, tasks, args)
     task_s = sum(r["rules_s"] + r["solve_s"] for r in rows)
+    cpu = sum(r.get("cpu_s", 0.0) for r in rows)
     print(f"{len(rows)} scenarios (16 threats), seeds {args.first}..{args.first + args.seeds - 1} "
           f"x 2 and 3 UAVs; {_engine(args)}; wall {wall:.0f} s (engine start excluded), "
-          f"sum of task times {task_s:.0f} s; {load0} at the start, {_load()} at the end")
+          f"sum of task times {task_s:.0f} s (CPU {cpu:.0f} s); {load0} at the start, "
+          f"{_load()} at the end")
     parts = [("the --gaps scenarios (seeds 0..99)", [r for r in rows if r["seed"] < 100]),
              ("the 1,000 more (seeds 100..599)", [r for r in rows if 100 <= r["seed"] < 600]),
              ("all", rows)]

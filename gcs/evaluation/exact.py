@@ -246,25 +246,23 @@ def branch_and_bound(s: ModelScenario, *, incumbent: ModelOutcome | None = None,
 
 
 def brute_force(s: ModelScenario) -> tuple[ModelOutcome, int]:
-    """Every feasible assignment sequence, each replayed from the start; (best, sequences)."""
-    n = len(s.uav_ids)
-    best: ModelOutcome | None = None
-    seen: set[tuple[int, ...]] = set()
-    count = 0
-    for length in range(len(s.appear_s) + 1):
-        for script in itertools.product(range(n), repeat=length):
-            try:
-                out = play(s, list(script))
-            except ValueError:
-                continue  # names a non-candidate, or too short for the mission
-            if out.assignments != script or script in seen:
-                continue  # a longer script than the mission's decisions
-            seen.add(script)
-            count += 1
-            if best is None or out.key < best.key:
-                best = out
-    assert best is not None
-    return best, count
+    """Every feasible assignment sequence (all candidates at every decision, no pruning), each
+    replayed from the start by :func:`play`; (best, number of sequences)."""
+    scripts: list[list[int]] = []
+    stack = [ModelState(s)]
+    if stack[0].advance() is None:
+        return stack[0].outcome(), 1
+    while stack:
+        st = stack.pop()
+        for i in st.candidates():
+            child = st.copy()
+            child.choose(i)
+            if child.advance() is None:
+                scripts.append(list(child.choices))
+            else:
+                stack.append(child)
+    best = min((play(s, script) for script in scripts), key=lambda o: o.key)
+    return best, len(scripts)
 
 
 def _desc(u: Uav) -> tuple[object, ...]:
@@ -279,8 +277,8 @@ class _Config:
     rep: ModelState
     lost: int
     moves: list[tuple[int, bool, object, tuple[float, ...], list[tuple[object, ...]],
-                      ModelState]] | None = None  # slot, terminal, child key, increments,
-    # child descriptors per parent slot, the child (parent slot order)
+                      ModelState, int]] | None = None  # slot, terminal, child key, increments,
+    # child descriptors per parent slot, the child (parent slot order), its uninspected or lost
 
 
 def _config_of(st: ModelState) -> tuple[tuple[object, ...], ModelState]:
@@ -298,7 +296,7 @@ def _config_of(st: ModelState) -> tuple[tuple[object, ...], ModelState]:
 
 
 def _moves(cfg: _Config) -> list[tuple[int, bool, object, tuple[float, ...],
-                                       list[tuple[object, ...]], ModelState]]:
+                                       list[tuple[object, ...]], ModelState, int]]:
     if cfg.moves is None:
         rep = cfg.rep
         out = []
@@ -310,7 +308,8 @@ def _moves(cfg: _Config) -> list[tuple[int, bool, object, tuple[float, ...],
             inc = tuple(child.fuel_at(u, t) for u in child.uavs)
             descs = [_desc(u) for u in child.uavs]
             key: object = None if terminal else (t, tuple(child.states), tuple(sorted(descs)))
-            out.append((slot, terminal, key, inc, descs, child))
+            lost = sum(st != INSPECTED if terminal else st == LOST for st in child.states)
+            out.append((slot, terminal, key, inc, descs, child, lost))
         cfg.moves = out
     return cfg.moves
 
@@ -404,16 +403,14 @@ def solve(s: ModelScenario, *, incumbent: ModelOutcome | None = None,
             nodes += 1
             if moves is None:
                 moves = _moves(cfg)
-            for slot, terminal, ckey, inc, descs, child in moves:
+            for slot, terminal, ckey, inc, descs, child, c_lost in moves:
                 new = [f + d for f, d in zip(fuel, inc, strict=True)]
                 if terminal:
-                    u_end = sum(st != INSPECTED for st in child.states)
-                    cand = (u_end, max(new))
+                    cand = (c_lost, max(new))
                     if cand < best_key:
                         best_key, best_path = cand, (*path, slot)
                     continue
                 order = sorted(range(len(new)), key=lambda i: (descs[i], new[i]))
-                c_lost = sum(st == LOST for st in child.states)
                 push(ckey, child, order, c_lost, tuple(new[i] for i in order), (*path, slot))
     if best_path is not None:
         best = _replay(begin, best_path)

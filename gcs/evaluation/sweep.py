@@ -14,6 +14,7 @@ Dask is an optional dependency (the ``sweep`` extra; the ``test`` extra includes
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import subprocess
@@ -32,11 +33,8 @@ def run_tasks(fn: Callable[[T], R], tasks: Sequence[T], *, workers: int = 2,
               address: str | None = None,
               progress: Callable[[int, int, R], None] | None = None) -> list[R]:
     """``[fn(t) for t in tasks]`` on Dask workers (see the module doc), in task order."""
-    try:
-        from distributed import Client, LocalCluster, as_completed
-    except ImportError as exc:  # pragma: no cover - the test extra installs it
-        raise RuntimeError("Dask distributed is not installed: pip install "
-                           "'convoy-gcs[sweep]'.") from exc
+    dd = _distributed()
+    Client, LocalCluster, as_completed = dd.Client, dd.LocalCluster, dd.as_completed
     if workers < 1:
         raise ValueError("workers must be at least 1.")
     cluster = None
@@ -63,9 +61,17 @@ def run_tasks(fn: Callable[[T], R], tasks: Sequence[T], *, workers: int = 2,
             cluster.close()
 
 
-def worker_count(address: str) -> int:
-    from distributed import Client
+def _distributed() -> Any:
+    """The ``distributed`` module (untyped, so held as ``Any``)."""
+    try:
+        return importlib.import_module("distributed")
+    except ImportError as exc:  # pragma: no cover - the test extra installs it
+        raise RuntimeError("Dask distributed is not installed: pip install "
+                           "'convoy-gcs[sweep]'.") from exc
 
+
+def worker_count(address: str) -> int:
+    Client = _distributed().Client
     client = (Client(scheduler_file=address) if address.endswith(".json") else Client(address))
     try:
         return len(client.scheduler_info()["workers"])

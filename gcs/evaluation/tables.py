@@ -24,7 +24,7 @@ REL_EQ = 1e-9  # "at the optimum": the same uninspected count and max fuel withi
 def exact_row(task: tuple[int, int]) -> dict[str, Any]:
     """Every rule and the exact optimum of one ``random_scenario(seed, uavs)`` on the model."""
     seed, uavs = task
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     ms = ModelScenario.from_scenario(random_scenario(seed, uavs))
     runs = {name: play(ms, name) for name in POLICY_RULES}
     t1 = time.perf_counter()
@@ -39,6 +39,7 @@ def exact_row(task: tuple[int, int]) -> dict[str, Any]:
                     "fuel_used_kg": list(opt.outcome.fuel_used_kg)},
         "proven": opt.proven, "nodes": opt.nodes, "pruned_bound": opt.pruned_bound,
         "pruned_dominated": opt.pruned_dominated, "rules_s": t1 - t0, "solve_s": opt.seconds,
+        "cpu_s": time.process_time() - cpu0,
     }
 
 
