@@ -163,7 +163,7 @@ class PlaneBehaviour(Behaviour):
         if v.mode != GUIDED and not flags & mav.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE:
             return FAILED
         point = command_point(v, cmd)
-        radius = cmd.params[2]
+        radius = -abs(cmd.params[2]) if math.isfinite(cmd.params[3]) and cmd.params[3] else cmd.params[2]  # ArduPlane: param4 != 0 is counter-clockwise  # noqa: E501
         if point is None or not math.isfinite(radius):
             return FAILED
         target = self.loiter(v, *point, radius)  # ValueError before anything changes

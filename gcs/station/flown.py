@@ -28,6 +28,7 @@ from gcs.scenario import FaultKind, Scenario
 from gcs.station.clock import VehicleClock
 from gcs.station.config import config_from_scenario
 from gcs.station.mission import Mission
+from gcs.station.plane_limits import apply_flight_limits
 from gcs.station.scenario_run import Recorder, ScenarioPlayer, start_escort, stop_condition
 from gcs.station.station import Station, TickHook
 from gcs.station.store import MissionStore
@@ -273,6 +274,7 @@ async def wait_for_fleet(station: Station, timeout_s: float = 30.0) -> None:
     m = station.mission
     await _run_until(station, lambda: all(u.tel is not None for u in m.uavs.values())
                      and m.convoy.has_telemetry, timeout_s)
+    await apply_flight_limits(station)  # planes: R >= R_min etc., before anything takes off
 
 
 async def _run_until(station: Station, done: Any, timeout_s: float) -> None:

@@ -20,9 +20,10 @@ from typing import TYPE_CHECKING
 
 from gcs.geo import EnuPoint
 from gcs.planner.route import intercept_times_s
+from gcs.station import plane_guidance
 from gcs.station.actions import Follow
 from gcs.station.state import EventKind, UavRole
-from gcs.vehicles.base import PositionVelocitySetpoint
+from gcs.vehicles.base import LoiterSetpoint, PositionVelocitySetpoint, VehicleKind
 
 if TYPE_CHECKING:
     from gcs.station.mission import Mission, UavRecord
@@ -112,6 +113,9 @@ def setpoint_for(m: Mission, uav: UavRecord) -> PositionVelocitySetpoint | None:
 
 
 def send_setpoints(m: Mission) -> None:
+    if m.config.uav_kind == VehicleKind.PLANE:
+        _send_plane_setpoints(m)
+        return
     fence = m.config.geofence
     for uav in m.uavs.values():
         if uav.tel is None or not uav.link_ok or not uav.tel.in_air:
@@ -136,4 +140,31 @@ def send_setpoints(m: Mission) -> None:
                        f"{uav.uav_id}'s setpoint was outside the geofence and was pulled inside",
                        uav_id=uav.uav_id, x_m=sp.position.x_m, y_m=sp.position.y_m)
             sp = PositionVelocitySetpoint(clamped, (0.0, 0.0, 0.0), sp.heading_rad)
+        m.command(Follow(uav.uav_id, sp))
+
+
+def _send_plane_setpoints(m: Mission) -> None:
+    """Planes (:mod:`gcs.station.plane_guidance`): a circle or a point per role; a circle's
+    centre (or the point) is pulled into the geofence."""
+    fence = m.config.geofence
+    envelope = plane_guidance.PlaneEnvelope.of(m.config, m.flight_limits)
+    for uav in m.uavs.values():
+        if uav.tel is None or not uav.link_ok or not uav.tel.in_air:
+            continue
+        sp = plane_guidance.plane_setpoint(m, uav, envelope)
+        if sp is None:
+            continue
+        where = sp.center if isinstance(sp, LoiterSetpoint) else sp.position
+        clamped = fence.clamp(where)
+        if clamped.distance_xy_m(where) > 1e-6 or abs(clamped.z_m - where.z_m) > 1e-6:
+            last = m._clamp_warned.get(uav.uav_id, -math.inf)
+            if m.time_s - last >= CLAMP_WARN_EVERY_S:
+                m._clamp_warned[uav.uav_id] = m.time_s
+                m.emit(EventKind.GEOFENCE_CLAMPED,
+                       f"{uav.uav_id}'s setpoint was outside the geofence and was pulled inside",
+                       uav_id=uav.uav_id, x_m=where.x_m, y_m=where.y_m)
+            if isinstance(sp, LoiterSetpoint):
+                sp = LoiterSetpoint(clamped, sp.radius_m, sp.clockwise, sp.speed_m_s)
+            else:
+                sp = PositionVelocitySetpoint(clamped, sp.velocity_enu_m_s, sp.heading_rad)
         m.command(Follow(uav.uav_id, sp))

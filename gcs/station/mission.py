@@ -33,6 +33,7 @@ from gcs.station.actions import Hold, Launch, ReturnToLaunch, VehicleCommand
 from gcs.station.config import MissionConfig
 from gcs.station.convoy import ConvoyTracker
 from gcs.station.dispatching import Dispatcher
+from gcs.station.plane_guidance import RadiusTrim
 from gcs.station.protection import ProtectionController
 from gcs.station.reroute import RouteUploads
 from gcs.station.state import (
@@ -48,7 +49,7 @@ from gcs.station.state import (
     UavRole,
     UavState,
 )
-from gcs.vehicles.base import Telemetry
+from gcs.vehicles.base import FlightLimits, Telemetry
 
 log = logging.getLogger(__name__)
 
@@ -109,6 +110,8 @@ class Mission:
         self._fuel_samples: list[tuple[UavRecord, float, float, float]] = []
         self.uploads = RouteUploads()  # the route on the rovers (gcs.station.reroute)
         self.resuming = False  # set by gcs.station.resume until the fleet has reported
+        self.flight_limits: FlightLimits | None = None  # planes: the fleet's tightest limits
+        self.plane_trims: dict[str, RadiusTrim] = {}  # planes: gcs.station.plane_guidance
 
     # ---- plumbing ----------------------------------------------------------------------------
 
@@ -366,6 +369,11 @@ class Mission:
         self._set_phase(MissionPhase.ESCORTING)
 
     # ---- protection ------------------------------------------------------------------------
+
+    @property
+    def team_formed(self) -> bool:
+        """Whether the team of the current protection schedule has formed (all on slot)."""
+        return self._formed_epoch is not None and self._formed_epoch == self.protection.epoch
 
     def escorts(self) -> list[UavRecord]:
         return [u for u in self.uavs.values() if u.role == UavRole.ESCORTING and u.tel]

@@ -188,4 +188,7 @@ def build_fast_station(
 async def start_escort(station: Station) -> None:
     """Start the escort unless a resumed mission already did."""
     if station.mission.phase == MissionPhase.IDLE:
+        from gcs.station.plane_limits import apply_flight_limits
+
+        await apply_flight_limits(station)  # planes: R >= R_min etc., before any take-off
         await station.command(CommandKind.START_ESCORT)

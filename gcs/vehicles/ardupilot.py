@@ -10,10 +10,13 @@ error translation; everything that differs between ArduCopter, ArduPlane and Ard
   follows offboard position+velocity setpoints (MAVSDK maps GUIDED to its Offboard mode; one
   setpoint is sent before offboard is started); a loiter setpoint becomes a circle-tracking
   position+velocity setpoint; hold is BRAKE (17); RTL is 6.
-- **ArduPlane**: ``takeoff()`` fails on ArduPlane, so take-off sets ``TKOFF_ALT`` and switches to
-  TAKEOFF (13), then to GUIDED (15) once at altitude; a loiter setpoint is DO_CHANGE_SPEED plus
-  DO_REPOSITION with the signed loiter radius in param3 (positive clockwise), resent only when it
-  changes; a position setpoint is a reposition to that point; hold is LOITER (12); RTL is 11.
+- **ArduPlane**: ``takeoff()`` fails on ArduPlane, so take-off sets ``TKOFF_ALT`` (an integer
+  parameter, set as one) and switches to TAKEOFF (13), then to GUIDED (15) once at altitude; a
+  loiter setpoint is DO_CHANGE_SPEED (airspeed) plus DO_REPOSITION with the loiter radius in
+  param3 (ArduPlane takes it only when positive) and the direction in param4 (0 clockwise,
+  1 counter-clockwise), each resent only when it changes; a position setpoint is a reposition to
+  that point; hold is LOITER (12); RTL is 11.  ``flight_limits`` reads AIRSPEED_MIN/MAX and
+  ROLL_LIMIT_DEG (the names before 4.5: ARSPD_FBW_MIN/MAX, LIM_ROLL_CD).
   A plane's first arm right after it reports healthy can be refused, so arming retries.
 - **ArduRover**: no take-off; missions through MissionRaw (item 0 is home, a DO_CHANGE_SPEED,
   then the waypoints) that may be replaced while driving or held mid-route (the rover is then
@@ -35,6 +38,7 @@ from typing import ClassVar, Protocol
 from gcs.errors import CommandRejected
 from gcs.geo import EnuPoint, GeoPoint, LocalFrame, heading_rad_to_compass_deg
 from gcs.vehicles.base import (
+    FlightLimits,
     LoiterSetpoint,
     PositionVelocitySetpoint,
     Setpoint,
@@ -101,6 +105,11 @@ class FirmwareLink(Protocol):
     ) -> None: ...
 
     async def set_param_float(self, name: str, value: float) -> None: ...
+
+    async def set_param_int(self, name: str, value: int) -> None: ...
+
+    async def get_param(self, name: str) -> float | None:
+        """A parameter's value (any type), or None if the vehicle has no such parameter."""
 
     async def arm_once(self) -> None: ...
 
@@ -235,6 +244,10 @@ class FirmwareStrategy:
 
     async def takeoff(self, link: FirmwareLink, altitude_m: float, timeout_s: float) -> None:
         raise NotImplementedError
+
+    async def flight_limits(self, link: FirmwareLink) -> FlightLimits | None:
+        """A fixed-wing's airspeed and bank limits (None: the vehicle can hover or stop)."""
+        return None
 
     async def follow(self, link: FirmwareLink, setpoint: Setpoint) -> None:
         raise NotImplementedError
@@ -409,24 +422,89 @@ class ArduPlane(FirmwareStrategy):
     mission_speed_type = SPEED_TYPE_AIRSPEED
     arm_attempts = 6
     arm_backoff_s = 1.0
+    speed_resend_m_s = 0.2  # an airspeed demand this close to the last one is not resent
+    # (name in ArduPlane 4.5+, older name, scale to SI)
+    limit_params: ClassVar[Mapping[str, tuple[str, str, float]]] = {
+        "min": ("AIRSPEED_MIN", "ARSPD_FBW_MIN", 1.0),
+        "max": ("AIRSPEED_MAX", "ARSPD_FBW_MAX", 1.0),
+        "bank": ("ROLL_LIMIT_DEG", "LIM_ROLL_CD", 0.01),
+    }
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._circle: tuple[float, float, float, float] | None = None  # x, y, z, signed radius
+        self._speed_m_s: float | None = None
 
     async def takeoff(self, link: FirmwareLink, altitude_m: float, timeout_s: float) -> None:
-        self._last_reposition = None
-        await link.set_param_float("TKOFF_ALT", altitude_m)
+        self._circle, self._speed_m_s = None, None
+        # TKOFF_ALT is an integer parameter on ArduPlane: set with its own type (as a float,
+        # MAVSDK's set is refused "Wrong type in param set")
+        await link.set_param_int("TKOFF_ALT", max(1, round(altitude_m)))
         await link.set_mode(self.takeoff_mode, "switching to TAKEOFF")
         await self.wait_altitude(link, altitude_m, timeout_s)
         await link.set_mode(self.guided_mode, "switching to GUIDED after take-off")
 
+    async def flight_limits(self, link: FirmwareLink) -> FlightLimits | None:
+        values: dict[str, float] = {}
+        for key, (name, old_name, scale) in self.limit_params.items():
+            value = await link.get_param(name)
+            if value is None:
+                value = await link.get_param(old_name)
+                if value is None:
+                    return None
+                value *= scale
+            values[key] = value
+        return FlightLimits(values["min"], values["max"], values["bank"])
+
     async def follow(self, link: FirmwareLink, setpoint: Setpoint) -> None:
+        """A loiter setpoint is a GUIDED loiter circle (DO_REPOSITION with the signed radius,
+        positive clockwise) flown at an airspeed (DO_CHANGE_SPEED); each is resent only when it
+        changed (or the plane left GUIDED).  A position setpoint is a reposition to that point
+        (the plane flies straight to it and circles it at WP_LOITER_RAD)."""
         if isinstance(setpoint, LoiterSetpoint):
             if not (math.isfinite(setpoint.radius_m) and setpoint.radius_m > 0):
                 raise CommandRejected(f"loiter radius {setpoint.radius_m} m must be positive",
                                       vehicle=link.vehicle_id)
             signed_radius_m = setpoint.radius_m if setpoint.clockwise else -setpoint.radius_m
-            await self.reposition(link, setpoint.center, signed_radius_m, setpoint.speed_m_s,
-                                  SPEED_TYPE_AIRSPEED)
-        else:  # a position setpoint for a plane: loiter there at the default radius
-            await self.reposition(link, setpoint.position, 0.0, None, SPEED_TYPE_AIRSPEED)
+            await self._circle_at(link, setpoint.center, signed_radius_m, setpoint.speed_m_s)
+        else:  # the airspeed stays as it is (a copter's velocity is no airspeed demand)
+            await self._circle_at(link, setpoint.position, 0.0, None)
+
+    async def _circle_at(self, link: FirmwareLink, center: EnuPoint, signed_radius_m: float,
+                         speed_m_s: float | None) -> None:
+        snap = link.latest
+        in_guided = snap is not None and snap.mode == self.mode_name(self.guided_mode)
+        if speed_m_s is not None and (
+            not in_guided or self._speed_m_s is None
+            or abs(self._speed_m_s - speed_m_s) >= self.speed_resend_m_s
+        ):
+            await link.command_long(MAV_CMD_DO_CHANGE_SPEED,
+                                    (SPEED_TYPE_AIRSPEED, speed_m_s, -1.0),
+                                    f"setting the airspeed to {speed_m_s:.1f} m/s")
+            self._speed_m_s = speed_m_s
+        circle = (center.x_m, center.y_m, center.z_m, signed_radius_m)
+        last = self._circle
+        if in_guided and last is not None and math.dist(last[:3], circle[:3]) < 1.0 and (
+            abs(last[3] - circle[3]) < 0.5
+        ):
+            return
+        # ArduPlane takes the radius in param3 only when positive, the direction from param4
+        # (0 or NaN clockwise, anything else counter-clockwise): a negative radius is ignored
+        # and WP_LOITER_RAD flown clockwise instead
+        ccw = 1.0 if signed_radius_m < 0 else 0.0
+        await link.command_int(
+            MAV_CMD_DO_REPOSITION, (-1.0, REPOSITION_CHANGE_MODE, abs(signed_radius_m), ccw),
+            link.frame.to_geo(center), "repositioning",
+        )
+        self._circle = circle
+
+    async def hold(self, link: FirmwareLink) -> None:
+        self._circle, self._speed_m_s = None, None
+        await super().hold(link)
+
+    async def return_to_launch(self, link: FirmwareLink) -> None:
+        self._circle, self._speed_m_s = None, None
+        await super().return_to_launch(link)
 
 
 class ArduRover(FirmwareStrategy):

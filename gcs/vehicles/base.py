@@ -9,6 +9,7 @@ Failures are raised as :class:`gcs.errors.VehicleError` subclasses.
 
 from __future__ import annotations
 
+import math
 from collections.abc import AsyncIterator, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
@@ -62,6 +63,22 @@ class LoiterSetpoint:
 
 
 Setpoint = PositionVelocitySetpoint | LoiterSetpoint
+
+GRAVITY_M_S2 = 9.80665
+
+
+@dataclass(frozen=True)
+class FlightLimits:
+    """What a fixed-wing can fly, read from its own parameters (ArduPlane: AIRSPEED_MIN,
+    AIRSPEED_MAX, ROLL_LIMIT_DEG)."""
+
+    min_airspeed_m_s: float
+    max_airspeed_m_s: float
+    bank_limit_deg: float
+
+    def min_turn_radius_m(self, speed_m_s: float) -> float:
+        """R_min = v^2 / (g tan(bank limit)): the tightest level turn at ``speed_m_s``."""
+        return speed_m_s * speed_m_s / (GRAVITY_M_S2 * math.tan(math.radians(self.bank_limit_deg)))
 
 
 @runtime_checkable

@@ -28,7 +28,7 @@ from mavsdk.vehicle import Vehicle as MavsdkVehicleType
 from gcs.errors import ConnectionFailed, InputError, VehicleError, VehicleTimeout
 from gcs.geo import EnuPoint, GeoPoint, LocalFrame
 from gcs.vehicles.ardupilot import FirmwareStrategy, strategy_for
-from gcs.vehicles.base import Setpoint, Telemetry, VehicleKind
+from gcs.vehicles.base import FlightLimits, Setpoint, Telemetry, VehicleKind
 from gcs.vehicles.mavsdk_hub import MavsdkHub
 from gcs.vehicles.mavsdk_link import MavsdkLink
 from gcs.vehicles.mavsdk_telemetry import UNKNOWN_MODE, TelemetryCache
@@ -250,6 +250,11 @@ class MavsdkVehicle:
                              "nothing was sent")
         strategy, link = self._require_connected()
         await strategy.takeoff(link, altitude_m, self._takeoff_timeout_s)
+
+    async def flight_limits(self) -> FlightLimits | None:
+        """A plane's airspeed and bank limits from its parameters (None for copters, rovers)."""
+        strategy, link = self._require_connected()
+        return await strategy.flight_limits(link)
 
     async def follow(self, setpoint: Setpoint) -> None:
         strategy, link = self._require_connected()

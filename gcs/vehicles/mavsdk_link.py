@@ -174,6 +174,24 @@ class MavsdkLink:
                 raise mavsdk_errors.translate(exc, what, self.vehicle_id) from exc
             await self.call(what, param.set_param_int, name, round(value))
 
+    async def set_param_int(self, name: str, value: int) -> None:
+        """An integer parameter (ArduPlane's TKOFF_ALT, say), set with its own type."""
+        await self.call(f"setting {name} to {value}", self.param.set_param_int, name, int(value))
+
+    async def get_param(self, name: str) -> float | None:
+        """A parameter's value whatever its type, or None if the vehicle has no such one."""
+        try:
+            return float(await self.call(f"reading {name}", self.param.get_param_float, name,
+                                         raw=True))
+        except ParamError as exc:
+            if exc.result != ParamResult.WRONG_TYPE:
+                return None
+        try:
+            return float(await self.call(f"reading {name}", self.param.get_param_int, name,
+                                         raw=True))
+        except ParamError:
+            return None
+
     async def arm_once(self) -> None:
         await self.call("arming", self.action.arm)
 

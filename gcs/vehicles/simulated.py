@@ -20,6 +20,7 @@ from collections.abc import AsyncIterator, Sequence
 from gcs.errors import CommandRejected, ConnectionFailed, LinkLost, VehicleTimeout
 from gcs.geo import EnuPoint
 from gcs.vehicles.base import (
+    FlightLimits,
     LoiterSetpoint,
     PositionVelocitySetpoint,
     Setpoint,
@@ -186,6 +187,13 @@ class SimulatedVehicle:
         self._airborne.clear()
         self.target = physics.Takeoff(altitude_m)
         await self._airborne.wait()
+
+    async def flight_limits(self) -> FlightLimits | None:
+        """A plane's airspeed and bank limits (its physics' parameters); None otherwise."""
+        p = self.params
+        if not isinstance(p, physics.PlaneParams):
+            return None
+        return FlightLimits(p.airspeed_min_m_s, p.airspeed_max_m_s, p.bank_max_deg)
 
     async def follow(self, setpoint: Setpoint) -> None:
         self._check("setpoint")

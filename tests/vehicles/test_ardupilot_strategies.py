@@ -37,6 +37,7 @@ class RecordingLink:
     """A FirmwareLink that records what a strategy asks for and plays a scripted vehicle."""
 
     def __init__(self, latest: Telemetry | None, home: GeoPoint | None = HOME) -> None:
+        self.params: dict[str, float] = {}
         self.vehicle_id = "v"
         self.frame = FRAME
         self.latest = latest
@@ -66,6 +67,13 @@ class RecordingLink:
 
     async def set_param_float(self, name: str, value: float) -> None:
         self.calls.append(("param", name, value))
+
+    async def set_param_int(self, name: str, value: int) -> None:
+        self.calls.append(("param_int", name, value))
+
+    async def get_param(self, name: str) -> float | None:
+        self.calls.append(("get", name))
+        return self.params.get(name)
 
     async def arm_once(self) -> None:
         self.calls.append(("arm",))
@@ -175,7 +183,8 @@ async def test_plane_takes_off_in_takeoff_mode_then_guided() -> None:
     link = RecordingLink(snapshot(VehicleKind.PLANE, "FBWA"))
     link.after_mode[13] = snapshot(VehicleKind.PLANE, "TAKEOFF", z_m=40.0)
     await ArduPlane().takeoff(link, 40.0, timeout_s=5)
-    assert link.calls == [("param", "TKOFF_ALT", 40.0), ("mode", 13), ("mode", 15)]
+    # TKOFF_ALT is an integer parameter on ArduPlane: set as one (a float set is refused)
+    assert link.calls == [("param_int", "TKOFF_ALT", 40), ("mode", 13), ("mode", 15)]
 
 
 async def test_plane_that_never_climbs_times_out_without_switching_to_guided() -> None:
@@ -185,7 +194,7 @@ async def test_plane_that_never_climbs_times_out_without_switching_to_guided() -
     assert ("mode", 15) not in link.calls
 
 
-async def test_plane_loiter_is_change_speed_and_reposition_with_signed_radius() -> None:
+async def test_plane_loiter_is_change_speed_and_reposition_with_radius_and_direction() -> None:
     link = RecordingLink(snapshot(VehicleKind.PLANE, "GUIDED", z_m=50))
     plane = ArduPlane()
     center = EnuPoint(100.0, -50.0, 60.0)
@@ -194,7 +203,9 @@ async def test_plane_loiter_is_change_speed_and_reposition_with_signed_radius() 
     assert speed_cmd == ardupilot.MAV_CMD_DO_CHANGE_SPEED and speed_params[:2] == (0.0, 18.0)
     assert cmd == ardupilot.MAV_CMD_DO_REPOSITION
     assert params[1] == ardupilot.REPOSITION_CHANGE_MODE
-    assert params[2] == -80.0  # counter-clockwise is a negative radius for ArduPlane
+    # ArduPlane takes a positive radius in param3 and the direction from param4 (non-zero:
+    # counter-clockwise); a negative radius would be ignored (WP_LOITER_RAD, clockwise)
+    assert params[2] == 80.0 and params[3] == 1.0
     back = FRAME.to_enu(point)
     assert math.dist((back.x_m, back.y_m, back.z_m), (100.0, -50.0, 60.0)) < 0.01
 
@@ -202,7 +213,31 @@ async def test_plane_loiter_is_change_speed_and_reposition_with_signed_radius() 
     await plane.follow(link, LoiterSetpoint(EnuPoint(100.3, -50.0, 60.0), 80.0, False, 18.0))
     assert link.calls == []
     await plane.follow(link, LoiterSetpoint(center, 80.0, clockwise=True, speed_m_s=18.0))
-    assert [c[0] for c in link.calls] == ["int"] and link.calls[0][2][2] == 80.0
+    assert [c[0] for c in link.calls] == ["int"] and link.calls[0][2][2:] == (80.0, 0.0)
+    link.calls.clear()  # a new airspeed alone is a DO_CHANGE_SPEED, not a new circle
+    await plane.follow(link, LoiterSetpoint(center, 80.0, clockwise=True, speed_m_s=19.0))
+    assert [c[:2] for c in link.calls] == [("long", ardupilot.MAV_CMD_DO_CHANGE_SPEED)]
+    link.calls.clear()  # ... and one within 0.2 m/s of the last is not resent
+    await plane.follow(link, LoiterSetpoint(center, 80.0, clockwise=True, speed_m_s=19.1))
+    assert link.calls == []
+
+
+async def test_plane_flight_limits_come_from_its_parameters() -> None:
+    link = RecordingLink(snapshot(VehicleKind.PLANE, "GUIDED", z_m=50))
+    link.params = {"AIRSPEED_MIN": 10.0, "AIRSPEED_MAX": 30.0, "ROLL_LIMIT_DEG": 65.0}
+    limits = await ArduPlane().flight_limits(link)
+    assert limits is not None
+    assert (limits.min_airspeed_m_s, limits.max_airspeed_m_s, limits.bank_limit_deg) == (
+        10.0, 30.0, 65.0)
+    # R_min = v^2 / (g tan(bank)): 20 m/s at 65 deg is 400 / (9.80665 * 2.1445) = 19.02 m
+    assert limits.min_turn_radius_m(20.0) == pytest.approx(19.02, abs=0.01)
+    link.params = {"ARSPD_FBW_MIN": 9.0, "ARSPD_FBW_MAX": 22.0, "LIM_ROLL_CD": 4500.0}
+    old = await ArduPlane().flight_limits(link)  # the names before ArduPlane 4.5
+    assert old is not None and old.bank_limit_deg == pytest.approx(45.0)
+    assert old.min_turn_radius_m(20.0) == pytest.approx(400 / 9.80665, rel=1e-9)
+    link.params = {}
+    assert await ArduPlane().flight_limits(link) is None
+    assert await ArduCopter().flight_limits(link) is None
 
 
 async def test_plane_loiter_is_resent_after_the_plane_leaves_guided() -> None:

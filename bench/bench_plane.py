@@ -1,0 +1,184 @@
+"""Fixed-wing teams on the built-in simulator and on real ArduPlane SITL, side by side
+(``python3 -m bench.bench_plane``; issue 10's measured table).
+
+For each plane scenario (``scenarios/*-plane.toml``) and each backend it flies the scenario end
+to end (``gcs run``'s path: :func:`gcs.station.flown.run_flown`) and samples every control tick
+after the team formed:
+
+* coverage fraction and longest gap (the run's report);
+* orbit radius error: the escort's distance from the centre of the circle its reference is on
+  minus ``R`` (mean of the absolute error and max, as % of R), sampled while it is on it;
+* slot phase error: the along-track distance to its reference on that circle over ``v`` (s);
+* per dispatch: the planner's predicted ``T_i`` (to the threat, inspect, back at ``Va``) and the
+  flown time from the decision until the UAV is an escort again;
+* fuel imbalance (figure14-plane) and the convoy's closest approach to a keep-out circle
+  (figure12-plane).
+
+Real ArduPlane needs ``ARDUPILOT_SITL_BIN`` (and ``ARDUPILOT_SITL_DEFAULTS``) and a network
+namespace: run the bench as ``unshare -rn sh -c 'ip link set lo up && python3 -m
+bench.bench_plane'`` (real SITL binds every interface).  Each number is the median of
+``--runs`` runs; the last column is real ArduPlane's value as a ratio of the built-in
+simulator's, measured in the same run (the baseline).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import math
+import os
+import statistics
+import sys
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from gcs.commands.run import check_flyable
+from gcs.scenario import load_scenario
+from gcs.station import plane_guidance
+from gcs.station.flown import run_flown
+from gcs.station.mission import Mission
+from gcs.station.state import UavRole
+
+SCENARIOS = ("static-plane", "moving-plane", "figure12-plane", "figure14-plane")
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@dataclass
+class PlaneSampler:
+    """A tick hook: radius and slot errors of the escorts, dispatch times."""
+
+    radius_err_m: list[float] = field(default_factory=list)
+    slot_err_s: list[float] = field(default_factory=list)
+    turn_radius_m: float = 0.0
+    dispatches: list[tuple[str, float, float, float | None]] = field(default_factory=list)
+    _open: dict[str, tuple[str, float, float]] = field(default_factory=dict)
+    _seen_decisions: int = 0
+
+    def __call__(self, m: Mission, now_s: float) -> None:
+        self.turn_radius_m = m.config.turn_radius_m
+        for d in m.decisions[self._seen_decisions:]:
+            cost = next((c for c in d.costs if c.uav_id == d.chosen_uav_id), None)
+            if d.chosen_uav_id is not None and cost is not None:
+                self._open[d.chosen_uav_id] = (d.threat_id, d.time_s, cost.time_to_clear_s)
+        self._seen_decisions = len(m.decisions)
+        for uid, (tid, t0, predicted) in list(self._open.items()):
+            if m.uavs[uid].role == UavRole.ESCORTING:
+                self.dispatches.append((tid, t0, predicted, m.time_s - t0))
+                del self._open[uid]
+        if not m.team_formed:
+            return  # joining or re-phasing: not yet held to the slot
+        v = m.config.cruise_speed_m_s
+        for uav in m.escorts():
+            found = plane_guidance.escort_circle(m, uav.uav_id)
+            if found is None or uav.tel is None:
+                continue
+            circle, ref = found
+            here = uav.tel.position
+            if not plane_guidance.on_circle(circle, here):
+                continue
+            flown = math.hypot(here.x_m - circle.center_x_m, here.y_m - circle.center_y_m)
+            self.radius_err_m.append(flown - circle.radius_m)
+            self.slot_err_s.append(
+                circle.along_track_m(ref.x_m, ref.y_m, here.x_m, here.y_m) / v)
+
+    def finish(self) -> None:
+        for tid, t0, predicted in self._open.values():
+            self.dispatches.append((tid, t0, predicted, None))
+        self._open.clear()
+
+
+async def fly(name: str, backend: str, speedup: float, out: Path) -> dict[str, Any]:
+    scenario = load_scenario(ROOT / "scenarios" / f"{name}.toml")
+    sampler = PlaneSampler()
+    summary = await run_flown(scenario, out, out / "m.sqlite", check_flyable(scenario),
+                              backend=backend, speedup=speedup, extra_hooks=(sampler,))
+    sampler.finish()
+    big_r = scenario.fleet.turn_radius_m
+    abs_err = [abs(e) for e in sampler.radius_err_m]
+    slot = [abs(e) for e in sampler.slot_err_s]
+    flown_ratio = [f / p for _, _, p, f in sampler.dispatches if f is not None and p > 0]
+    return {
+        "coverage": summary["coverage_fraction"],
+        "longest_gap_s": summary["longest_gap_s"],
+        "radius_err_mean_pct": 100 * statistics.fmean(abs_err) / big_r if abs_err else math.nan,
+        "radius_err_max_pct": 100 * max(abs_err) / big_r if abs_err else math.nan,
+        "slot_err_mean_s": statistics.fmean(slot) if slot else math.nan,
+        "slot_err_max_s": max(slot) if slot else math.nan,
+        "dispatches": len(sampler.dispatches),
+        "ti_flown_over_predicted_max": max(flown_ratio) if flown_ratio else math.nan,
+        "ti_flown_over_predicted_min": min(flown_ratio) if flown_ratio else math.nan,
+        "ti_pairs": [(t, round(p, 1), None if f is None else round(f, 1))
+                     for t, _, p, f in sampler.dispatches],
+        "threats_cleared": summary["threats_cleared"],
+        "threats_persistent": summary["threats_persistent"],
+        "threats_total": summary["threats_total"],
+        "fuel_imbalance": summary["fuel_imbalance"],
+        "keep_out_clearance_m": summary["min_keep_out_clearance_m"],
+        "phase": summary["phase"],
+    }
+
+
+ROWS = [
+    ("coverage", "coverage fraction", "{:.3f}"),
+    ("longest_gap_s", "longest gap (s)", "{:.1f}"),
+    ("radius_err_mean_pct", "radius error mean (% of R)", "{:.1f}"),
+    ("radius_err_max_pct", "radius error max (% of R)", "{:.1f}"),
+    ("slot_err_mean_s", "slot error mean (s)", "{:.2f}"),
+    ("slot_err_max_s", "slot error max (s)", "{:.2f}"),
+    ("dispatches", "dispatches", "{:.0f}"),
+    ("ti_flown_over_predicted_min", "flown / predicted T_i, min", "{:.2f}"),
+    ("ti_flown_over_predicted_max", "flown / predicted T_i, max", "{:.2f}"),
+    ("threats_cleared", "threats cleared", "{:.0f}"),
+    ("threats_persistent", "threats persistent", "{:.0f}"),
+    ("fuel_imbalance", "fuel imbalance (max / min)", "{:.3f}"),
+    ("keep_out_clearance_m", "keep-out clearance (m)", "{:.1f}"),
+]
+
+
+def _median(runs: list[dict[str, Any]], key: str) -> float:
+    values = [r[key] for r in runs if isinstance(r.get(key), int | float)
+              and not math.isnan(float(r[key]))]
+    return statistics.median(values) if values else math.nan
+
+
+def _fmt(fmt: str, value: float) -> str:
+    return "-" if math.isnan(value) else fmt.format(value)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scenarios", nargs="*", default=list(SCENARIOS))
+    parser.add_argument("--backends", nargs="*", default=["builtin", "ardupilot"])
+    parser.add_argument("--runs", type=int, default=1)
+    parser.add_argument("--speedup", type=float, default=5.0)
+    args = parser.parse_args(argv)
+    backends = list(args.backends)
+    if "ardupilot" in backends and not os.environ.get("ARDUPILOT_SITL_BIN"):
+        print("ARDUPILOT_SITL_BIN is not set: real ArduPlane left out", file=sys.stderr)
+        backends.remove("ardupilot")
+    for name in args.scenarios:
+        results: dict[str, list[dict[str, Any]]] = {}
+        for backend in backends:
+            for i in range(args.runs):
+                with tempfile.TemporaryDirectory(prefix="bench-plane-") as tmp:
+                    r = asyncio.run(fly(name, backend, args.speedup, Path(tmp)))
+                results.setdefault(backend, []).append(r)
+                print(f"# {name} {backend} run {i + 1}: T_i (threat, predicted, flown) "
+                      f"{r['ti_pairs']} phase {r['phase']}", file=sys.stderr)
+        print(f"\n### {name} (median of {args.runs} run(s), speed-up {args.speedup:g})\n")
+        print("| measure | " + " | ".join(backends) + " | ratio |")
+        print("|---|" + "---|" * (len(backends) + 1))
+        for key, label, fmt in ROWS:
+            cells = [_median(results[b], key) for b in backends]
+            ratio = (cells[-1] / cells[0] if len(cells) == 2 and cells[0] not in (0, 0.0)
+                     and not math.isnan(cells[0]) and not math.isnan(cells[-1]) else math.nan)
+            print(f"| {label} | " + " | ".join(_fmt(fmt, c) for c in cells)
+                  + f" | {_fmt('{:.2f}', ratio)} |")
+        sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
