@@ -18,7 +18,8 @@ Real ArduPlane needs ``ARDUPILOT_SITL_BIN`` (and ``ARDUPILOT_SITL_DEFAULTS``) an
 namespace: run the bench as ``unshare -rn sh -c 'ip link set lo up && python3 -m
 bench.bench_plane'`` (real SITL binds every interface).  Each number is the median of
 ``--runs`` runs; the last column is real ArduPlane's value as a ratio of the built-in
-simulator's, measured in the same run (the baseline).
+simulator's (with ``--methods circles look-ahead``: the look-ahead point's as a ratio of the
+circles'), measured in the same run (the baseline).
 """
 
 from __future__ import annotations
@@ -89,11 +90,25 @@ class PlaneSampler:
         self._open.clear()
 
 
-async def fly(name: str, backend: str, speedup: float, out: Path) -> dict[str, Any]:
+@dataclass
+class EscortMethod:
+    """A tick hook that sets how escorts are flown (plane_guidance.CIRCLES or LOOK_AHEAD)."""
+
+    method: str
+
+    def __call__(self, m: Mission, now_s: float) -> None:
+        m.plane.escort = self.method
+
+
+async def fly(name: str, backend: str, speedup: float, out: Path,
+              method: str = plane_guidance.CIRCLES) -> dict[str, Any]:
     scenario = load_scenario(ROOT / "scenarios" / f"{name}.toml")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "m.sqlite").unlink(missing_ok=True)
     sampler = PlaneSampler()
     summary = await run_flown(scenario, out, out / "m.sqlite", check_flyable(scenario),
-                              backend=backend, speedup=speedup, extra_hooks=(sampler,))
+                              backend=backend, speedup=speedup,
+                              extra_hooks=(EscortMethod(method), sampler))
     sampler.finish()
     big_r = scenario.fleet.turn_radius_m
     abs_err = [abs(e) for e in sampler.radius_err_m]
@@ -153,26 +168,35 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--backends", nargs="*", default=["builtin", "ardupilot"])
     parser.add_argument("--runs", type=int, default=1)
     parser.add_argument("--speedup", type=float, default=5.0)
+    parser.add_argument("--methods", nargs="*", default=[plane_guidance.CIRCLES],
+                        choices=[plane_guidance.CIRCLES, plane_guidance.LOOK_AHEAD],
+                        help="how escorts are flown (compare both with both names)")
+    parser.add_argument("--keep", type=Path, default=None,
+                        help="keep each run's report in KEEP/<scenario>-<backend>-<run>")
     args = parser.parse_args(argv)
     backends = list(args.backends)
     if "ardupilot" in backends and not os.environ.get("ARDUPILOT_SITL_BIN"):
         print("ARDUPILOT_SITL_BIN is not set: real ArduPlane left out", file=sys.stderr)
         backends.remove("ardupilot")
+    columns = [(b, meth) for meth in args.methods for b in backends]
     for name in args.scenarios:
-        results: dict[str, list[dict[str, Any]]] = {}
-        for backend in backends:
+        results: dict[tuple[str, str], list[dict[str, Any]]] = {}
+        for backend, method in columns:
             for i in range(args.runs):
                 with tempfile.TemporaryDirectory(prefix="bench-plane-") as tmp:
-                    r = asyncio.run(fly(name, backend, args.speedup, Path(tmp)))
-                results.setdefault(backend, []).append(r)
-                print(f"# {name} {backend} run {i + 1}: T_i (threat, predicted, flown) "
-                      f"{r['ti_pairs']} phase {r['phase']}", file=sys.stderr)
+                    out = Path(tmp) if args.keep is None else (
+                        args.keep / f"{name}-{backend}-{method}-{i + 1}")
+                    r = asyncio.run(fly(name, backend, args.speedup, out, method))
+                results.setdefault((backend, method), []).append(r)
+                print(f"# {name} {backend} {method} run {i + 1}: T_i (threat, predicted, "
+                      f"flown) {r['ti_pairs']} phase {r['phase']}", file=sys.stderr)
         print(f"\n### {name} (median of {args.runs} run(s), speed-up {args.speedup:g})\n")
-        print("| measure | " + " | ".join(backends) + " | ratio |")
-        print("|---|" + "---|" * (len(backends) + 1))
+        print("| measure | " + " | ".join(f"{b} {meth}" for b, meth in columns)
+              + " | ratio last / first |")
+        print("|---|" + "---|" * (len(columns) + 1))
         for key, label, fmt in ROWS:
-            cells = [_median(results[b], key) for b in backends]
-            ratio = (cells[-1] / cells[0] if len(cells) == 2 and cells[0] not in (0, 0.0)
+            cells = [_median(results[c], key) for c in columns]
+            ratio = (cells[-1] / cells[0] if len(cells) >= 2 and cells[0] not in (0, 0.0)
                      and not math.isnan(cells[0]) and not math.isnan(cells[-1]) else math.nan)
             print(f"| {label} | " + " | ".join(_fmt(fmt, c) for c in cells)
                   + f" | {_fmt('{:.2f}', ratio)} |")

@@ -170,6 +170,12 @@ class ProtectionSlotPublic(BaseModel):
     phase_s: float
     reference: PointGeometry
     in_convoy_circle: bool
+    orbit_center_m: tuple[float, float] | None = Field(
+        default=None, description="centre of the circle the slot's reference is on now (static: "
+        "the protection orbit; moving: the current turn of the weave), [east, north] metres from "
+        "the mission origin; a plane flies it as its GUIDED loiter")
+    orbit_radius_m: float | None = None
+    orbit_clockwise: bool | None = None
 
 
 class ProtectionPublic(BaseModel):

@@ -213,7 +213,10 @@ def protection_view(p: ProtectionStatus, slot_c: list[Coords]) -> dict[str, Any]
         "covered_now": p.covered_now, "period_s": _finite(p.period_s) or 0.0,
         "camera_radius_m": p.camera_radius_m, "turn_radius_m": p.turn_radius_m,
         "slots": [{"uav_id": sl.uav_id, "phase_s": sl.phase_s, "reference": _point(c),
-                   "in_convoy_circle": sl.in_convoy_circle}
+                   "in_convoy_circle": sl.in_convoy_circle,
+                   "orbit_center_m": None if sl.orbit_center is None else [
+                       round(sl.orbit_center.x_m, 2), round(sl.orbit_center.y_m, 2)],
+                   "orbit_radius_m": sl.orbit_radius_m, "orbit_clockwise": sl.orbit_clockwise}
                   for sl, c in zip(p.slots, slot_c, strict=True)],
     }
 

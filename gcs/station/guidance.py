@@ -147,7 +147,7 @@ def _send_plane_setpoints(m: Mission) -> None:
     """Planes (:mod:`gcs.station.plane_guidance`): a circle or a point per role; a circle's
     centre (or the point) is pulled into the geofence."""
     fence = m.config.geofence
-    envelope = plane_guidance.PlaneEnvelope.of(m.config, m.flight_limits)
+    envelope = plane_guidance.PlaneEnvelope.of(m.config, m.plane.limits)
     for uav in m.uavs.values():
         if uav.tel is None or not uav.link_ok or not uav.tel.in_air:
             continue

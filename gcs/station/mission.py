@@ -33,7 +33,7 @@ from gcs.station.actions import Hold, Launch, ReturnToLaunch, VehicleCommand
 from gcs.station.config import MissionConfig
 from gcs.station.convoy import ConvoyTracker
 from gcs.station.dispatching import Dispatcher
-from gcs.station.plane_guidance import RadiusTrim
+from gcs.station.plane_guidance import PlaneState
 from gcs.station.protection import ProtectionController
 from gcs.station.reroute import RouteUploads
 from gcs.station.state import (
@@ -49,7 +49,7 @@ from gcs.station.state import (
     UavRole,
     UavState,
 )
-from gcs.vehicles.base import FlightLimits, Telemetry
+from gcs.vehicles.base import Telemetry
 
 log = logging.getLogger(__name__)
 
@@ -110,8 +110,7 @@ class Mission:
         self._fuel_samples: list[tuple[UavRecord, float, float, float]] = []
         self.uploads = RouteUploads()  # the route on the rovers (gcs.station.reroute)
         self.resuming = False  # set by gcs.station.resume until the fleet has reported
-        self.flight_limits: FlightLimits | None = None  # planes: the fleet's tightest limits
-        self.plane_trims: dict[str, RadiusTrim] = {}  # planes: gcs.station.plane_guidance
+        self.plane = PlaneState()  # planes: limits, radius trims (gcs.station.plane_guidance)
 
     # ---- plumbing ----------------------------------------------------------------------------
 

@@ -32,7 +32,7 @@ state into one :class:`~gcs.vehicles.base.LoiterSetpoint` (or a point to fly to)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from gcs.geo import EnuPoint
@@ -138,6 +138,11 @@ def on_circle(circle: Circle, here: EnuPoint) -> bool:
     return off_m <= ON_CIRCLE_FRAC * circle.radius_m
 
 
+CIRCLES = "circles"  # the chosen way: ArduPlane's loiter on the reference's circle
+LOOK_AHEAD = "look-ahead"  # the measured alternative: a point LOOK_AHEAD_S ahead on it
+LOOK_AHEAD_S = 3.0
+
+
 @dataclass
 class RadiusTrim:
     """How much larger or smaller than ``R`` a plane is told to circle so that it *flies* ``R``.
@@ -219,7 +224,9 @@ def plane_setpoint(m: Mission, uav: UavRecord, envelope: PlaneEnvelope) -> Setpo
             return _on_top(m, alt, envelope)
         circle, ref = found
         speed = slot_speed_m_s(circle, ref, tel.position, cfg.cruise_speed_m_s, envelope)
-        trim = m.plane_trims.setdefault(uav.uav_id, RadiusTrim())
+        if m.plane.escort == LOOK_AHEAD:
+            return _look_ahead(m, uav.uav_id, alt, speed)
+        trim = m.plane.trims.setdefault(uav.uav_id, RadiusTrim())
         radius = trim.update(circle, tel.position, m.time_s)
         radius = max(RADIUS_RESEND_M * round(radius / RADIUS_RESEND_M),
                      envelope.min_radius_m(speed))
@@ -248,3 +255,35 @@ def _on_top(m: Mission, alt_m: float, envelope: PlaneEnvelope) -> Setpoint:
     ahead = speed * AHEAD_S
     point = EnuPoint(c.x_m + ahead * math.cos(phi), c.y_m + ahead * math.sin(phi), alt_m)
     return PositionVelocitySetpoint(point, (speed * math.cos(phi), speed * math.sin(phi), 0.0))
+
+
+@dataclass
+class PlaneState:
+    """What plane guidance keeps between ticks (on ``Mission.plane``)."""
+
+    limits: FlightLimits | None = None  # the fleet's tightest (gcs.station.plane_limits)
+    trims: dict[str, RadiusTrim] = field(default_factory=dict)
+    escort: str = CIRCLES  # or LOOK_AHEAD (bench_plane measures both on real ArduPlane)
+
+
+def _look_ahead(m: Mission, uav_id: str, alt_m: float, speed_m_s: float) -> Setpoint:
+    """The alternative to the circles: a reposition to the reference :data:`LOOK_AHEAD_S`
+    ahead, re-sent as it moves (ArduPlane flies straight at it), at the slot's airspeed."""
+    prot = m.protection
+    schedule = prot.schedule
+    assert schedule is not None
+    k = prot.ids.index(uav_id)
+    c = m.convoy.position
+    vx, vy = m.convoy.velocity
+    t = m.time_s + LOOK_AHEAD_S
+    if isinstance(schedule, MovingSchedule):
+        phi = m.convoy.heading_rad
+        vg = max(0.0, vx * math.cos(phi) + vy * math.sin(phi))
+        refs = schedule.reference(t, c.x_m + vx * LOOK_AHEAD_S, c.y_m + vy * LOOK_AHEAD_S,
+                                  convoy_heading_rad=phi, convoy_speed_m_s=vg)
+    else:
+        refs = schedule.reference(t, c.x_m, c.y_m)
+    point = EnuPoint(float(refs.x_m[k]), float(refs.y_m[k]), alt_m)
+    h = float(refs.heading_rad[k])
+    return PositionVelocitySetpoint(
+        point, (speed_m_s * math.cos(h), speed_m_s * math.sin(h), 0.0), h)

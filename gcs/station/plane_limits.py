@@ -6,7 +6,7 @@ AIRSPEED_MAX, ROLL_LIMIT_DEG).  The scenario's protection radius ``R`` must be a
 cannot turn tighter), ``v`` at least the minimum airspeed and ``Va`` at most the maximum.  A
 scenario that asks for less fails with one sentence naming the numbers
 (:class:`~gcs.errors.ScenarioError`) and nothing takes off.  The fleet's tightest limits are
-kept on the mission (``Mission.flight_limits``) for the guidance's airspeed envelope.
+kept on the mission (``Mission.plane.limits``) for the guidance's airspeed envelope.
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ async def apply_flight_limits(station: Station) -> None:
     """Read every plane's limits, check the scenario against them and keep the tightest on the
     mission; nothing for copters (or vehicles that do not report limits)."""
     m = station.mission
-    if m.config.uav_kind != VehicleKind.PLANE or m.flight_limits is not None:
+    if m.config.uav_kind != VehicleKind.PLANE or m.plane.limits is not None:
         return  # copters, or read already
     found: dict[str, FlightLimits] = {}
     for uav_id in m.config.uav_ids:
@@ -68,4 +68,4 @@ async def apply_flight_limits(station: Station) -> None:
         if lim is not None:
             found[uav_id] = lim
     check_flyable(m.config, found)
-    m.flight_limits = tightest(found)
+    m.plane.limits = tightest(found)

@@ -18,10 +18,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from gcs.geo import EnuPoint
+from gcs.planner.dubins import Turn
 from gcs.planner.moving import MovingSchedule, moving_protection, moving_schedule
 from gcs.planner.reference import ReferenceStates
 from gcs.planner.static import StaticSchedule, min_uavs_static, static_schedule
 from gcs.station.config import MissionConfig
+from gcs.station.plane_guidance import escort_circle
 from gcs.station.state import EventKind, ProtectionMode, ProtectionSlot, ProtectionStatus
 
 if TYPE_CHECKING:
@@ -152,12 +154,18 @@ class ProtectionController:
             refs = self._sample(m)
             for k, uid in enumerate(self.ids):
                 tel = m.uavs[uid].tel
+                found = escort_circle(m, uid)
+                circle = found[0] if found is not None else None
                 slots.append(ProtectionSlot(
                     uav_id=uid, phase_s=float(offsets[k]),
                     reference=EnuPoint(float(refs.x_m[k]), float(refs.y_m[k]),
                                        m.uavs[uid].layer_alt_m),
                     in_convoy_circle=bool(tel and tel.position.distance_xy_m(c)
-                                          <= cfg.camera_radius_m)))
+                                          <= cfg.camera_radius_m),
+                    orbit_center=None if circle is None else EnuPoint(
+                        circle.center_x_m, circle.center_y_m, m.uavs[uid].layer_alt_m),
+                    orbit_radius_m=None if circle is None else circle.radius_m,
+                    orbit_clockwise=None if circle is None else circle.turn == Turn.RIGHT))
         return ProtectionStatus(
             mode=self.mode, team_needed=self.team_needed, team_present=len(self.ids),
             covered_now=covered, period_s=self.period_s, slots=tuple(slots),

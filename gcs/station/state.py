@@ -278,6 +278,11 @@ class ProtectionSlot:
     phase_s: float  # this UAV's offset in the schedule (its entry / meeting time)
     reference: EnuPoint  # where its reference is now
     in_convoy_circle: bool  # this UAV is within r of the convoy now
+    # the circle its reference is on now (static: its orbit; moving: the arc's turn); planes
+    # fly it as a GUIDED loiter (gcs.station.plane_guidance)
+    orbit_center: EnuPoint | None = None
+    orbit_radius_m: float | None = None
+    orbit_clockwise: bool | None = None
 
 
 @dataclass(frozen=True)

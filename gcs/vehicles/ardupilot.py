@@ -460,15 +460,18 @@ class ArduPlane(FirmwareStrategy):
         """A loiter setpoint is a GUIDED loiter circle (DO_REPOSITION with the signed radius,
         positive clockwise) flown at an airspeed (DO_CHANGE_SPEED); each is resent only when it
         changed (or the plane left GUIDED).  A position setpoint is a reposition to that point
-        (the plane flies straight to it and circles it at WP_LOITER_RAD)."""
+        (the plane flies straight to it and circles it at WP_LOITER_RAD), at the airspeed of
+        its velocity's magnitude when it has one."""
         if isinstance(setpoint, LoiterSetpoint):
             if not (math.isfinite(setpoint.radius_m) and setpoint.radius_m > 0):
                 raise CommandRejected(f"loiter radius {setpoint.radius_m} m must be positive",
                                       vehicle=link.vehicle_id)
             signed_radius_m = setpoint.radius_m if setpoint.clockwise else -setpoint.radius_m
             await self._circle_at(link, setpoint.center, signed_radius_m, setpoint.speed_m_s)
-        else:  # the airspeed stays as it is (a copter's velocity is no airspeed demand)
-            await self._circle_at(link, setpoint.position, 0.0, None)
+        else:  # the velocity's magnitude is the airspeed (none: it stays as it is)
+            ve, vn, _ = setpoint.velocity_enu_m_s
+            speed = math.hypot(ve, vn)
+            await self._circle_at(link, setpoint.position, 0.0, speed if speed > 0.5 else None)
 
     async def _circle_at(self, link: FirmwareLink, center: EnuPoint, signed_radius_m: float,
                          speed_m_s: float | None) -> None:

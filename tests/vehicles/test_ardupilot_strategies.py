@@ -254,10 +254,14 @@ async def test_plane_loiter_is_resent_after_the_plane_leaves_guided() -> None:
 
 async def test_plane_position_setpoint_becomes_a_reposition_to_that_point() -> None:
     link = RecordingLink(snapshot(VehicleKind.PLANE, "GUIDED", z_m=50))
-    await ArduPlane().follow(link, PositionVelocitySetpoint(EnuPoint(10, 20, 50), (5, 0, 0)))
+    await ArduPlane().follow(link, PositionVelocitySetpoint(EnuPoint(10, 20, 50)))
     [(_, cmd, params, point)] = link.calls
     assert cmd == ardupilot.MAV_CMD_DO_REPOSITION and params[2] == 0.0
     assert FRAME.to_enu(point).distance_xy_m(EnuPoint(10, 20)) < 0.01
+    link.calls.clear()  # with a velocity: its magnitude is the airspeed
+    await ArduPlane().follow(link, PositionVelocitySetpoint(EnuPoint(10, 20, 50), (12, 16, 0)))
+    assert link.calls[0][:3] == ("long", ardupilot.MAV_CMD_DO_CHANGE_SPEED, (0.0, 20.0, -1.0))
+    assert link.calls[1][1] == ardupilot.MAV_CMD_DO_REPOSITION
 
 
 async def test_plane_refuses_a_non_positive_loiter_radius_before_sending() -> None:
