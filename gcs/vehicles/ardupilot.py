@@ -475,8 +475,24 @@ class ArduPlane(FirmwareStrategy):
 
     async def _circle_at(self, link: FirmwareLink, center: EnuPoint, signed_radius_m: float,
                          speed_m_s: float | None) -> None:
+        """The circle first (a reposition switches to GUIDED), then the airspeed: ArduPlane
+        refuses DO_CHANGE_SPEED outside GUIDED and AUTO (FAILED), so after a hold (LOITER) or
+        an RTL a speed sent first would be refused for ever."""
         snap = link.latest
         in_guided = snap is not None and snap.mode == self.mode_name(self.guided_mode)
+        circle = (center.x_m, center.y_m, center.z_m, signed_radius_m)
+        last = self._circle
+        if not (in_guided and last is not None and math.dist(last[:3], circle[:3]) < 1.0
+                and abs(last[3] - circle[3]) < 0.5):
+            # ArduPlane takes the radius in param3 only when positive, the direction from
+            # param4 (0 or NaN clockwise, anything else counter-clockwise): a negative radius
+            # is ignored and WP_LOITER_RAD flown clockwise instead
+            ccw = 1.0 if signed_radius_m < 0 else 0.0
+            await link.command_int(
+                MAV_CMD_DO_REPOSITION, (-1.0, REPOSITION_CHANGE_MODE, abs(signed_radius_m), ccw),
+                link.frame.to_geo(center), "repositioning",
+            )
+            self._circle = circle
         if speed_m_s is not None and (
             not in_guided or self._speed_m_s is None
             or abs(self._speed_m_s - speed_m_s) >= self.speed_resend_m_s
@@ -485,21 +501,6 @@ class ArduPlane(FirmwareStrategy):
                                     (SPEED_TYPE_AIRSPEED, speed_m_s, -1.0),
                                     f"setting the airspeed to {speed_m_s:.1f} m/s")
             self._speed_m_s = speed_m_s
-        circle = (center.x_m, center.y_m, center.z_m, signed_radius_m)
-        last = self._circle
-        if in_guided and last is not None and math.dist(last[:3], circle[:3]) < 1.0 and (
-            abs(last[3] - circle[3]) < 0.5
-        ):
-            return
-        # ArduPlane takes the radius in param3 only when positive, the direction from param4
-        # (0 or NaN clockwise, anything else counter-clockwise): a negative radius is ignored
-        # and WP_LOITER_RAD flown clockwise instead
-        ccw = 1.0 if signed_radius_m < 0 else 0.0
-        await link.command_int(
-            MAV_CMD_DO_REPOSITION, (-1.0, REPOSITION_CHANGE_MODE, abs(signed_radius_m), ccw),
-            link.frame.to_geo(center), "repositioning",
-        )
-        self._circle = circle
 
     async def hold(self, link: FirmwareLink) -> None:
         self._circle, self._speed_m_s = None, None

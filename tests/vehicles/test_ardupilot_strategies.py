@@ -199,7 +199,7 @@ async def test_plane_loiter_is_change_speed_and_reposition_with_radius_and_direc
     plane = ArduPlane()
     center = EnuPoint(100.0, -50.0, 60.0)
     await plane.follow(link, LoiterSetpoint(center, 80.0, clockwise=False, speed_m_s=18.0))
-    (_, speed_cmd, speed_params), (_, cmd, params, point) = link.calls
+    (_, cmd, params, point), (_, speed_cmd, speed_params) = link.calls  # circle, then speed
     assert speed_cmd == ardupilot.MAV_CMD_DO_CHANGE_SPEED and speed_params[:2] == (0.0, 18.0)
     assert cmd == ardupilot.MAV_CMD_DO_REPOSITION
     assert params[1] == ardupilot.REPOSITION_CHANGE_MODE
@@ -260,8 +260,8 @@ async def test_plane_position_setpoint_becomes_a_reposition_to_that_point() -> N
     assert FRAME.to_enu(point).distance_xy_m(EnuPoint(10, 20)) < 0.01
     link.calls.clear()  # with a velocity: its magnitude is the airspeed
     await ArduPlane().follow(link, PositionVelocitySetpoint(EnuPoint(10, 20, 50), (12, 16, 0)))
-    assert link.calls[0][:3] == ("long", ardupilot.MAV_CMD_DO_CHANGE_SPEED, (0.0, 20.0, -1.0))
-    assert link.calls[1][1] == ardupilot.MAV_CMD_DO_REPOSITION
+    assert link.calls[0][1] == ardupilot.MAV_CMD_DO_REPOSITION
+    assert link.calls[1][:3] == ("long", ardupilot.MAV_CMD_DO_CHANGE_SPEED, (0.0, 20.0, -1.0))
 
 
 async def test_plane_refuses_a_non_positive_loiter_radius_before_sending() -> None:

@@ -164,7 +164,10 @@ async def test_plane_takes_off_and_loiters_about_the_commanded_point() -> None:
                 if snap.time_s > settled.time_s + 2 * math.pi * radius_m / 18.0:
                     break
         distances = [s.position.distance_xy_m(center) for s in track]
-        assert statistics.median(distances) == pytest.approx(radius_m, rel=0.05)
+        # ArduPlane flies a loiter wider than commanded (EAS2TAS^2 at 644 m above sea level and
+        # its L1 controller; the built-in plane models both): the station trims the command
+        # (gcs.station.plane_guidance.RadiusTrim); here the raw command is flown as ArduPlane does
+        assert radius_m <= statistics.median(distances) <= 1.2 * radius_m
         turning = [cross_z((s.position.x_m - center.x_m, s.position.y_m - center.y_m),
                            s.velocity_enu_m_s) for s in track]
         assert sum(1 for c in turning if c > 0) >= 0.95 * len(turning)  # counter-clockwise
