@@ -101,8 +101,10 @@ class EscortMethod:
 
 
 async def fly(name: str, backend: str, speedup: float, out: Path,
-              method: str = plane_guidance.CIRCLES) -> dict[str, Any]:
-    scenario = load_scenario(ROOT / "scenarios" / f"{name}.toml")
+              method: str = plane_guidance.CIRCLES, scenarios_dir: Path | None = None,
+              ) -> dict[str, Any]:
+    """Fly ``scenarios_dir/name.toml`` (default: the shipped scenarios) end to end."""
+    scenario = load_scenario((scenarios_dir or ROOT / "scenarios") / f"{name}.toml")
     out.mkdir(parents=True, exist_ok=True)
     (out / "m.sqlite").unlink(missing_ok=True)
     sampler = PlaneSampler()

@@ -21,9 +21,9 @@ a commanded circle to a few metres.
   airspeed limits (:class:`PlaneEnvelope`), and only once the plane is on the circle;
 * **dispatched**: at ``Va`` to the threat, then an inspection loiter over it (radius
   :func:`inspection_loiter_radius_m`: inside the inspection radius, never tighter than the
-  plane can fly); **inspecting**: the same circle at ``v``; **returning**: at ``Va`` to where
-  the convoy will be (the planner's intercept) until it is over the convoy, then back into a
-  slot of the re-phased protection as an escort.
+  plane can fly); **inspecting**: the same circle, still at ``Va``; **returning**: at ``Va``
+  to where the convoy will be (the planner's intercept), circling it inside the camera radius,
+  until it is over the convoy, then back into a slot of the re-phased protection as an escort.
 
 Nothing here reads a clock or talks to a vehicle: :func:`plane_setpoint` turns the mission's
 state into one :class:`~gcs.vehicles.base.LoiterSetpoint` (or a point to fly to).
@@ -50,6 +50,7 @@ SLOT_TIME_CONSTANT_S = 8.0  # airspeed change per metre of slot error: 1 / this
 ON_CIRCLE_FRAC = 0.3  # the slot is held by airspeed within this fraction of R of the circle
 SPEED_MARGIN_M_S = 1.5  # commanded airspeeds keep this far inside the airframe's limits
 INSPECTION_LOITER_FRAC = 0.7  # the inspection circle's radius as a share of the inspection radius
+REJOIN_LOITER_FRAC = 0.6  # a returning plane circles the convoy's point at this share of r
 RADIUS_MARGIN = 1.15  # never a circle tighter than this times R_min at its speed
 AHEAD_S = 10.0  # on top of the convoy: the point flown to is this far ahead
 RADIUS_TRIM_TIME_S = 15.0
@@ -233,15 +234,17 @@ def plane_setpoint(m: Mission, uav: UavRecord, envelope: PlaneEnvelope) -> Setpo
         return LoiterSetpoint(EnuPoint(circle.center_x_m, circle.center_y_m, alt), radius,
                               circle.turn == Turn.RIGHT, speed)
     if uav.role in (UavRole.DISPATCHED, UavRole.INSPECTING) and threat is not None:
-        dispatched = uav.role == UavRole.DISPATCHED
-        speed = envelope.clamp(cfg.dash_speed_m_s if dispatched else cfg.cruise_speed_m_s)
+        # at Va also while it inspects: it leaves at Va (no slowing down and speeding up again)
+        speed = envelope.clamp(cfg.dash_speed_m_s)
         radius = inspection_loiter_radius_m(cfg, envelope, speed)
         p = threat.position
         return LoiterSetpoint(EnuPoint(p.x_m, p.y_m, alt), radius, False, speed)
     if uav.role == UavRole.RETURNING:
         aim = rejoin_point(m, uav)
         speed = envelope.clamp(cfg.dash_speed_m_s)
-        radius = max(cfg.turn_radius_m, envelope.min_radius_m(speed))
+        # a circle inside the camera radius, so that circling the convoy's point it is over the
+        # convoy (and an escort again) at once; never tighter than it can fly at Va
+        radius = max(REJOIN_LOITER_FRAC * cfg.camera_radius_m, envelope.min_radius_m(speed))
         return LoiterSetpoint(EnuPoint(aim.x_m, aim.y_m, alt), radius, False, speed)
     return None
 
