@@ -33,6 +33,7 @@ from gcs.station.actions import Hold, Launch, ReturnToLaunch, VehicleCommand
 from gcs.station.config import MissionConfig
 from gcs.station.convoy import ConvoyTracker
 from gcs.station.dispatching import Dispatcher
+from gcs.station.plane_guidance import PlaneState
 from gcs.station.protection import ProtectionController
 from gcs.station.reroute import RouteUploads
 from gcs.station.state import (
@@ -110,6 +111,7 @@ class Mission:
         self.uploads = RouteUploads()  # the route on the rovers (gcs.station.reroute)
         self.resuming = False  # set by gcs.station.resume until the fleet has reported
         self.takeovers = takeover.TakeoverWatch(config.uav_kind)  # modes changed from outside
+        self.plane = PlaneState()  # planes: limits, radius trims (gcs.station.plane_guidance)
 
     # ---- plumbing ----------------------------------------------------------------------------
 
@@ -375,6 +377,11 @@ class Mission:
         self._set_phase(MissionPhase.ESCORTING)
 
     # ---- protection ------------------------------------------------------------------------
+
+    @property
+    def team_formed(self) -> bool:
+        """Whether the team of the current protection schedule has formed (all on slot)."""
+        return self._formed_epoch is not None and self._formed_epoch == self.protection.epoch
 
     def escorts(self) -> list[UavRecord]:
         return [u for u in self.uavs.values() if u.role == UavRole.ESCORTING and u.tel]
