@@ -165,8 +165,20 @@ function threatWords(t, uavs) {
 }
 
 function renderThreats(s, api, shown) {
-  const key = JSON.stringify(s.threats.map((t) => [t.id, t.state, t.assigned_uav_id, t.awaiting_verdict, t.waiting_reason]));
-  if (shown.threats === key) return;
+  // re-built only when a state changes (its buttons stay put under the cursor); the reasons,
+  // whose distances change every tick, are updated in place
+  const key = JSON.stringify(s.threats.map((t) => [t.id, t.state, t.assigned_uav_id, t.awaiting_verdict, Boolean(t.waiting_reason)]));
+  if (shown.threats === key) {
+    const byId = Object.fromEntries(s.uavs.map((u) => [u.id, u]));
+    for (const t of s.threats) {
+      const card = document.querySelector(`.threat[data-threat="${t.id}"]`);
+      if (!card) continue;
+      setText(card.querySelector(".state"), threatWords(t, byId));
+      const why = card.querySelector(".why");
+      if (why && t.waiting_reason) setText(why, t.waiting_reason);
+    }
+    return;
+  }
   shown.threats = key;
   const box = document.querySelector("#threats");
   if (!s.threats.length) { box.className = "muted"; box.replaceChildren("none"); return; }
