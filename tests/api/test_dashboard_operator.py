@@ -81,12 +81,16 @@ ROWS_AND_SNAPSHOT = """() => ({
 })"""
 
 
-LONELIEST_UAV = """() => {
+CLICK_LONELIEST_UAV = """() => {
   const pts = window.gcsState.snapshot.uavs.map((u) => ({id: u.id,
     ...window.gcsMap.pt(u.position.coordinates)}));
   const gap = (p) => Math.min(...pts.filter((q) => q !== p).map((q) =>
     Math.hypot(q.x - p.x, q.y - p.y)), 1e9);
-  return pts.reduce((a, b) => (gap(b) > gap(a) ? b : a));
+  const p = pts.reduce((a, b) => (gap(b) > gap(a) ? b : a));
+  const r = document.querySelector('#map').getBoundingClientRect();
+  document.querySelector('#map').dispatchEvent(new MouseEvent('click', {bubbles: true,
+    clientX: r.left + p.x, clientY: r.top + p.y}));
+  return p;
 }"""
 
 
@@ -207,10 +211,9 @@ def test_operator_runs_a_mission_from_the_page(tmp_path: Path, browser: Any, sho
                               .get_attribute("class") or "")
         click_at(page, srv, spot.x_m, spot.y_m)  # on nothing: the selection is cleared
         assert page.evaluate("window.gcsState.selected") is None
-        # on the map: the UAV drawn farthest from the others, clicked where it is drawn now
-        target = page.evaluate(LONELIEST_UAV)
-        box = page.locator("#map").bounding_box()
-        page.mouse.click(box["x"] + target["x"], box["y"] + target["y"])
+        # on the map: the UAV drawn farthest from the others, clicked where it is drawn now (in
+        # the same JS turn: at 5x a UAV crosses pixels faster than a round trip to the browser)
+        target = page.evaluate(CLICK_LONELIEST_UAV)
         assert page.evaluate("window.gcsState.selected") == target["id"], target
         assert "selected" in (page.locator(f"#vehicles tr[data-uav='{target['id']}']")
                               .get_attribute("class") or "")
@@ -228,7 +231,7 @@ def test_operator_runs_a_mission_from_the_page(tmp_path: Path, browser: Any, sho
         threat = srv.wait_for("the reported threat", lambda: next(
             (t for t in get(srv, "/api/threats") if t["id"] not in known), None), timeout_s=5)
         assert threat["note"] == "vehicle parked at the roadside"
-        assert page.locator("#pin-form").is_hidden()
+        page.locator("#pin-form").wait_for(state="hidden", timeout=5_000)  # sent: pin gone
 
         # a threat beyond the detection range waits, and says why
         d = get(srv, "/api/mission")["detection_range_m"]
