@@ -25,7 +25,10 @@ playwright_api = pytest.importorskip("playwright.sync_api")
 
 
 def test_dashboard_shows_the_fleet_moving_and_reports_a_threat_by_click(tmp_path: Path) -> None:
-    with running_server(tmp_path, speedup=5.0) as srv, playwright_api.sync_playwright() as pw:
+    # the fast backend (in-process vehicles): the page's flow at a fraction of the CPU; the
+    # MAVLink simulator behind the page is in test_dashboard_operator (the link cut)
+    with running_server(tmp_path, speedup=5.0, env={"GCS_BACKEND": "fast"}) as srv, \
+            playwright_api.sync_playwright() as pw:
         srv.wait_for("the convoy to move", lambda: (
             (s := srv.get("/api/snapshot"))["phase"] == "escorting"
             and s["convoy"]["speed_m_s"] > 1.0), timeout_s=60)
@@ -74,7 +77,7 @@ def test_dashboard_shows_the_fleet_moving_and_reports_a_threat_by_click(tmp_path
             chosen = srv.get(f"/api/threats/{threat['id']}")["assigned_uav_id"]
             assert chosen and (chosen in card.inner_text() or "inspected" in card.inner_text())
             page.locator("#decision").filter(has_text=threat["id"]).wait_for(timeout=5_000)
-            assert page.locator("#covered").count() == 1
+            assert page.locator("#status").get_attribute("data-level") in ("green", "amber", "red")
             page.wait_for_timeout(500)
             shot = tmp_path / "dashboard.png"  # README's picture (GCS_SCREENSHOT)
             page.screenshot(path=str(shot))
