@@ -57,8 +57,33 @@ class Settings(BaseSettings):
     # (reads first; writes only at twice both limits)
     max_requests_in_flight: int = Field(default=64, ge=1, le=100_000)
     max_loop_lag_ms: float = Field(default=25.0, gt=0, le=10_000, allow_inf_nan=False)
+    # extra MAVLink endpoints every vehicle's traffic is forwarded to (QGroundControl listens on
+    # udpout://127.0.0.1:14550); what they send reaches the vehicles
+    forward: Annotated[list[str], NoDecode] = Field(default_factory=list)
+    # every vehicle's MAVLink traffic as .tlog files here ("" or "off": none), rotated at
+    # tlog_max_bytes per file, the newest tlog_keep files of each vehicle kept
+    tlog_dir: Path | None = Path("gcs-tlogs")
+    tlog_max_bytes: int = Field(default=100 * 1024 * 1024, ge=1024)
+    tlog_keep: int = Field(default=10, ge=1, le=10_000)
 
-    @field_validator("connect", "cors_origins", mode="before")
+    @field_validator("tlog_dir", mode="before")
+    @classmethod
+    def _off(cls, value: Any) -> Any:
+        if isinstance(value, str) and value.strip().lower() in ("", "off", "none"):
+            return None
+        return value
+
+    @field_validator("forward", mode="after")
+    @classmethod
+    def _forward_urls(cls, value: list[str]) -> list[str]:
+        from gcs.vehicles.mavsdk_hub import check_forward_url
+
+        try:
+            return [check_forward_url(u) for u in value]
+        except InputError as exc:
+            raise ValueError(str(exc)) from None
+
+    @field_validator("connect", "cors_origins", "forward", mode="before")
     @classmethod
     def _comma_list(cls, value: Any) -> Any:
         if isinstance(value, str):  # GCS_CONNECT="tcpout://a:5760,tcpout://b:5770"

@@ -22,6 +22,7 @@ import time
 from collections import deque
 from collections.abc import AsyncIterator, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 from gcs.errors import InputError
 from gcs.geo import EnuPoint
@@ -238,7 +239,8 @@ async def open_station(settings: Settings, scenario: Scenario) -> AsyncIterator[
     from gcs.station.flown import wait_for_fleet
     from gcs.vehicles.fleet import open_fleet  # MAVSDK only when attaching
 
-    async with open_fleet(settings.connect, scenario.frame(), speedup=settings.speedup) as fleet:
+    async with open_fleet(settings.connect, scenario.frame(), speedup=settings.speedup,
+                          forward=settings.forward, tlog=tlog_recorder(settings)) as fleet:
         named = _name_attached(list(fleet.vehicles), scenario)
         # The vehicles' clock runs at the attached simulator's speed-up (1 for real vehicles):
         # the control loop ticks at 10 Hz of vehicle time and a vehicle clock that runs ahead
@@ -260,7 +262,8 @@ async def _builtin_simulator(settings: Settings, scenario: Scenario
     from gcs.station.flown import flown_station, simulator, wait_for_fleet
 
     async with simulator(scenario, "builtin", settings.speedup) as sim, \
-            flown_station(scenario, sim, settings.database, settings.speedup) as run:
+            flown_station(scenario, sim, settings.database, settings.speedup,
+                          forward=settings.forward, tlog=tlog_recorder(settings)) as run:
         station = run.station
         station.stop_when = None  # serve until stopped
         monitor = TickMonitor(run.clock.period_s / settings.speedup)
@@ -269,3 +272,12 @@ async def _builtin_simulator(settings: Settings, scenario: Scenario
                                  settings.autostart)
         await wait_for_fleet(station)
         yield runtime
+
+
+def tlog_recorder(settings: Settings) -> Any:
+    """The settings' telemetry logs (``tlog_dir``; None when off)."""
+    if settings.tlog_dir is None:
+        return None
+    from gcs.vehicles.mavsdk_tlog import TlogRecorder
+
+    return TlogRecorder(settings.tlog_dir, settings.tlog_max_bytes, settings.tlog_keep)

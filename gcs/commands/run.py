@@ -11,6 +11,7 @@ import argparse
 import asyncio
 import logging
 import math
+import os
 import sys
 import tempfile
 import time
@@ -40,6 +41,12 @@ def register(subparsers: Any) -> None:
                              "MAVSDK's timeouts are scaled by it")
     parser.add_argument("--db", type=Path, default=None,
                         help="mission database (default: DIR/mission.sqlite, started fresh)")
+    parser.add_argument("--forward", metavar="ADDR", action="append", default=[],
+                        help="builtin/ardupilot: forward every vehicle's MAVLink traffic to this "
+                             "endpoint too, e.g. udpout://127.0.0.1:14550 for QGroundControl "
+                             "(repeatable; GCS_FORWARD, comma-separated)")
+    parser.add_argument("--no-tlog", action="store_true",
+                        help="builtin/ardupilot: do not write the vehicles' .tlog files into DIR")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(handler=_handle)
 
@@ -111,6 +118,7 @@ def _handle(args: argparse.Namespace) -> int:
     db = args.db or out / "mission.sqlite"
     if args.db is None and db.exists():
         db.unlink()
+    forward = forward_setting(args.forward)
     progress = Progress(scenario.duration_s, not args.quiet)
     try:
         if args.backend == "fast":
@@ -120,7 +128,7 @@ def _handle(args: argparse.Namespace) -> int:
 
             summary = asyncio.run(
                 run_flown(scenario, out, db, mode, progress, backend=args.backend,
-                          speedup=args.speedup)
+                          speedup=args.speedup, forward=forward, tlog=not args.no_tlog)
             )
     finally:
         progress.close()
@@ -160,6 +168,14 @@ def all_events(station: Any) -> list[Any]:
         events.extend(page)
         if len(page) < 1000:
             return events
+
+
+def forward_setting(given: list[str]) -> list[str]:
+    """``--forward`` endpoints, else ``GCS_FORWARD`` (comma-separated), checked."""
+    from gcs.vehicles.mavsdk_hub import check_forward_url
+
+    urls = given or [u for u in os.environ.get("GCS_FORWARD", "").split(",") if u.strip()]
+    return [check_forward_url(u) for u in urls]
 
 
 def temp_db() -> Path:

@@ -44,6 +44,17 @@ def register(subparsers: Any) -> None:
                    help="the simulator's speed-up (builtin or fast backend); with --connect, "
                         "the speed-up the attached simulator runs at (1 for real vehicles); "
                         "MAVSDK's timeouts are scaled by it (GCS_SPEEDUP)")
+    p.add_argument("--forward", metavar="ADDR", action="append",
+                   help="forward every vehicle's MAVLink traffic to this endpoint too, e.g. "
+                        "udpout://127.0.0.1:14550 for QGroundControl; what it sends reaches the "
+                        "vehicles (repeatable; GCS_FORWARD, comma-separated)")
+    p.add_argument("--tlog-dir", metavar="DIR",
+                   help="folder of the vehicles' .tlog telemetry logs (default gcs-tlogs; "
+                        "'off': none; GCS_TLOG_DIR)")
+    p.add_argument("--tlog-max-bytes", type=int, metavar="N",
+                   help="start a new .tlog past this size (default 100 MiB; GCS_TLOG_MAX_BYTES)")
+    p.add_argument("--tlog-keep", type=int, metavar="N",
+                   help="newest .tlog files kept per vehicle (default 10; GCS_TLOG_KEEP)")
     p.add_argument("--no-autostart", action="store_true",
                    help="wait for the start-escort command instead of starting at once")
     p.add_argument("--access-log", action="store_true", help="log every HTTP request")
@@ -74,7 +85,9 @@ def run_serve(args: argparse.Namespace) -> int:
     overrides: dict[str, Any] = {
         "host": args.host, "port": args.port, "database": args.database,
         "scenario": args.scenario, "fleet": args.fleet, "connect": args.connect,
-        "speedup": args.speedup, "backend": args.backend,
+        "speedup": args.speedup, "backend": args.backend, "forward": args.forward,
+        "tlog_dir": args.tlog_dir, "tlog_max_bytes": args.tlog_max_bytes,
+        "tlog_keep": args.tlog_keep,
     }
     if args.no_autostart:
         overrides["autostart"] = False

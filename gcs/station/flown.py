@@ -18,10 +18,10 @@ import random
 import socket
 import sys
 import time
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gcs.errors import ConnectionFailed, SimulatorError, VehicleTimeout
 from gcs.scenario import FaultKind, Scenario
@@ -32,6 +32,9 @@ from gcs.station.scenario_run import Recorder, ScenarioPlayer, start_escort, sto
 from gcs.station.station import Station, TickHook
 from gcs.station.store import MissionStore
 from gcs.vehicles.base import Vehicle, VehicleKind
+
+if TYPE_CHECKING:
+    from gcs.vehicles.mavsdk_tlog import TlogRecorder
 
 log = logging.getLogger(__name__)
 
@@ -174,7 +177,8 @@ class FlownRun:
 
 @contextlib.asynccontextmanager
 async def flown_station(
-    scenario: Scenario, sim: Simulator, db: Path, speedup: float
+    scenario: Scenario, sim: Simulator, db: Path, speedup: float, *,
+    forward: Sequence[str] = (), tlog: TlogRecorder | None = None,
 ) -> AsyncIterator[FlownRun]:
     """One station session: a MAVSDK hub and vehicles on ``sim``, the station on ``db``.
 
@@ -184,8 +188,8 @@ async def flown_station(
     from gcs.vehicles.mavsdk_hub import MavsdkHub, transfer_timeout_s
 
     n = scenario.fleet.uav_count + scenario.convoy.rover_count
-    async with MavsdkHub(max_workers=max(16, 8 + 4 * n),
-                         timeout_s=transfer_timeout_s(speedup)) as hub:
+    async with MavsdkHub(max_workers=max(16, 8 + 4 * n), timeout_s=transfer_timeout_s(speedup),
+                         forward=forward, tlog=tlog) as hub:
         vehicles = await connect_vehicles(hub, scenario, sim.tcp_ports)
         try:
             station, recorder, clock, console = _flown_station(scenario, vehicles, db, sim,
@@ -202,13 +206,18 @@ async def run_flown(
     scenario: Scenario, out: Path, db: Path, mode: str, progress: TickHook | None = None,
     *, backend: str = "builtin", speedup: float = 10.0,
     extra_hooks: tuple[TickHook, ...] = (), console: list[str] | None = None,
+    forward: Sequence[str] = (), tlog: bool = False,
 ) -> dict[str, Any]:
-    """Start the simulator, fly the whole scenario, write the report to ``out``."""
+    """Start the simulator, fly the whole scenario, write the report to ``out`` (and, with
+    ``tlog``, every vehicle's MAVLink traffic as ``.tlog`` files beside it; ``forward``: extra
+    MAVLink endpoints, see :class:`gcs.vehicles.mavsdk_hub.MavsdkHub`)."""
     from gcs.commands.run import all_events
     from gcs.report import RunResult, write_report
+    from gcs.vehicles.mavsdk_tlog import TlogRecorder
 
     async with simulator(scenario, backend, speedup) as sim, \
-            flown_station(scenario, sim, db, speedup) as run:
+            flown_station(scenario, sim, db, speedup, forward=forward,
+                          tlog=TlogRecorder(out) if tlog else None) as run:
         station = run.station
         if console is not None:  # lines the caller adds while it runs go to the simulator
             station.hooks.insert(0, _Forward(console, run.console))

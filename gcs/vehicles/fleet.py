@@ -30,6 +30,7 @@ from gcs.geo import LocalFrame
 from gcs.vehicles.base import VehicleKind
 from gcs.vehicles.mavsdk_driver import MavsdkVehicle
 from gcs.vehicles.mavsdk_hub import DEFAULT_WORKERS, MavsdkHub, normalize_url, transfer_timeout_s
+from gcs.vehicles.mavsdk_tlog import TlogRecorder
 
 _ADDRESS_LINE = re.compile(
     r"^\s*(?P<kind>[a-z]+)\s+sysid\s+(?P<sysid>\d+):\s+(?P<tcp>tcp://\S+)"
@@ -140,13 +141,17 @@ async def open_fleet(
     timeout_s: float = 60.0,
     max_workers: int | None = None,
     speedup: float = 1.0,
+    forward: Sequence[str] = (),
+    tlog: TlogRecorder | None = None,
     **vehicle_options: Any,
 ) -> AsyncIterator[Fleet]:
     """A hub and its connected fleet, closed (vehicles, then MAVSDK) on exit; ``speedup``: how
     much faster than real time the vehicles' clock runs (a simulator's; scales MAVSDK's
-    timeouts, see :data:`gcs.vehicles.mavsdk_hub.MAVSDK_TIMEOUT_S`)."""
+    timeouts, see :data:`gcs.vehicles.mavsdk_hub.MAVSDK_TIMEOUT_S`); ``forward`` and ``tlog``: see
+    :class:`~gcs.vehicles.mavsdk_hub.MavsdkHub`."""
     workers = max_workers or max(DEFAULT_WORKERS, 8 + 4 * len(addresses))
-    async with MavsdkHub(max_workers=workers, timeout_s=transfer_timeout_s(speedup)) as hub:
+    async with MavsdkHub(max_workers=workers, timeout_s=transfer_timeout_s(speedup),
+                         forward=forward, tlog=tlog) as hub:
         vehicles = await connect_fleet(hub, addresses, frame, system_ids=system_ids,
                                        timeout_s=timeout_s, **vehicle_options)
         try:

@@ -4,6 +4,10 @@ MAVSDK handles many systems on one instance; each vehicle gets its own connectio
 address).  Its blocking C calls run on this hub's :class:`~concurrent.futures.ThreadPoolExecutor`
 (sized for the fleet) instead of the event loop's small default pool.  MAVSDK's own log lines go
 to the ``gcs.vehicles.mavsdk`` logger instead of stdout.
+
+Forward endpoints (``forward=["udpout://127.0.0.1:14550"]``, ``gcs serve/run --forward``) and
+telemetry logs (``tlog=TlogRecorder(...)``) are fed by one tap on every message MAVSDK receives
+and sends (:mod:`gcs.vehicles.mavsdk_tlog`, :mod:`gcs.vehicles.mavsdk_forward`).
 """
 
 from __future__ import annotations
@@ -12,16 +16,20 @@ import asyncio
 import contextlib
 import ctypes
 import functools
+import json
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, TypeVar
 
 import mavsdk.asyncio as mavsdk_aio
 import mavsdk.logging as mavsdk_logging
+from mavsdk.plugins.mavlink_direct import MavlinkDirect, MavlinkMessage
 
 from gcs.errors import ConnectionFailed
+from gcs.vehicles.mavsdk_forward import MavlinkForwarder, check_forward_url
+from gcs.vehicles.mavsdk_tlog import MessageTap, Sink, TlogRecorder
 
 logger = logging.getLogger(__name__)
 mavsdk_logger = logging.getLogger("gcs.vehicles.mavsdk")
@@ -67,8 +75,13 @@ class MavsdkHub:
     """Owns the Mavsdk instance; use ``async with MavsdkHub() as hub``."""
 
     def __init__(self, *, max_workers: int = DEFAULT_WORKERS,
-                 timeout_s: float = MAVSDK_TIMEOUT_S) -> None:
+                 timeout_s: float = MAVSDK_TIMEOUT_S, forward: Sequence[str] = (),
+                 tlog: TlogRecorder | None = None) -> None:
         self.timeout_s = timeout_s  # see MAVSDK_TIMEOUT_S
+        self.forwarder = MavlinkForwarder(forward) if forward else None
+        self.tlog = tlog
+        self._tap: MessageTap | None = None
+        self._direct: dict[int, Any] = {}  # MavlinkDirect per system, for forwarded messages
         self._executor = ThreadPoolExecutor(max_workers, thread_name_prefix="mavsdk")
         self._sdk: mavsdk_aio.Mavsdk | None = None
         self._systems: dict[int, mavsdk_aio.System] = {}
@@ -92,6 +105,33 @@ class MavsdkHub:
         self._discovery_lock = asyncio.Lock()
         if self.timeout_s != MAVSDK_TIMEOUT_S:
             self._set_timeout(self._sdk, self.timeout_s)
+        sinks: list[Sink] = [s for s in (self.tlog, self.forwarder) if s is not None]
+        if self.forwarder is not None:
+            await self.forwarder.start(self._deliver)
+        if sinks:
+            self._tap = MessageTap(sinks)
+            self._tap.attach(self._sdk._mavsdk)
+            if self.tlog is not None:
+                logger.info("writing every vehicle's MAVLink traffic to %s", self.tlog.folder)
+
+    @property
+    def tap_dropped(self) -> int:
+        """Messages the tap could not pack (see MessageTap.dropped)."""
+        return self._tap.dropped if self._tap is not None else 0
+
+    def _deliver(self, sysid: int, name: str, fields: dict[str, Any]) -> None:
+        """A forwarded client's message to vehicle ``sysid``, through the station's link."""
+        system = self._systems.get(sysid)
+        if system is None or self._sdk is None:
+            return
+        direct = self._direct.get(sysid)
+        if direct is None:
+            direct = self._direct[sysid] = MavlinkDirect(self.raw_system(system))
+        message = MavlinkMessage(name, 0, 0, sysid, int(fields.get("target_component", 1)),
+                                 json.dumps(fields))
+        future = asyncio.get_running_loop().run_in_executor(
+            self._executor, direct.send_message, message)
+        future.add_done_callback(functools.partial(_log_failure, name, sysid))
 
     @staticmethod
     def _set_timeout(sdk: mavsdk_aio.Mavsdk, timeout_s: float) -> None:
@@ -205,6 +245,16 @@ class MavsdkHub:
     async def aclose(self) -> None:
         sdk, self._sdk = self._sdk, None
         if sdk is not None:
+            if self._tap is not None:
+                self._tap.detach()
+            if self.tlog is not None:
+                self.tlog.close()
+            if self.forwarder is not None:
+                self.forwarder.close()
+            for direct in self._direct.values():
+                with contextlib.suppress(Exception):
+                    direct.destroy()
+            self._direct.clear()
             for system in self._systems.values():
                 with contextlib.suppress(Exception):
                     self.raw_system(system).destroy()
@@ -212,3 +262,11 @@ class MavsdkHub:
             self._connections.clear()
             await asyncio.get_running_loop().run_in_executor(self._executor, sdk.destroy)
         self._executor.shutdown(wait=False, cancel_futures=True)
+
+
+def _log_failure(name: str, sysid: int, future: Any) -> None:
+    if not future.cancelled() and (exc := future.exception()) is not None:
+        logger.debug("a forwarded %s to system %d was not sent: %s", name, sysid, exc)
+
+
+__all__ = ["MavsdkHub", "check_forward_url", "normalize_url", "transfer_timeout_s"]

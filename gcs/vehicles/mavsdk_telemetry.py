@@ -159,6 +159,7 @@ class TelemetryCache:
         self.mission_total: int | None = None
         self.home: GeoPoint | None = None
         self.latest: Telemetry | None = None
+        self.received: dict[str, int] = {}  # messages of the vehicle received, by name
         self._status_texts: deque[tuple[float, str]] = deque(maxlen=8)
         self._handlers: dict[str, Callable[[dict[str, Any]], None]] = {
             "GLOBAL_POSITION_INT": self._on_position,
@@ -178,7 +179,9 @@ class TelemetryCache:
     def on_message(self, message: Any, _user_data: Any = None) -> None:
         if message.system_id != self._system_id or message.component_id != 1:
             return
-        handler = self._handlers.get(message.message_name)
+        name = message.message_name
+        self.received[name] = self.received.get(name, 0) + 1
+        handler = self._handlers.get(name)
         if handler is None:
             return
         try:

@@ -1,0 +1,39 @@
+site_name: convoy-gcs
+site_description: A ground station for coordinated convoy protection by teams of UAVs
+docs_dir: docs
+site_dir: site
+strict: true
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - content.code.copy
+  palette:
+    scheme: default
+hooks:
+  - docs/hooks/generate.py
+markdown_extensions:
+  - tables
+  - admonition
+  - toc:
+      permalink: true
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
+nav:
+  - Home: index.md
+  - Architecture: architecture.md
+  - Operating:
+      - gcs serve and the API: operating.md
+      - Forwarding, takeover, telemetry logs: forwarding.md
+      - Scenarios and gcs run: scenarios.md
+  - The planner: planner.md
+  - Measurements:
+      - Load: load.md
+      - Reliability (history): reliability-history.md
+      - Evaluation (history): evaluation-history.md
+  - Reference:
+      - Command line (gcs --help): reference/cli.md
+      - API schema: reference/api.md
