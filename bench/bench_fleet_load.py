@@ -11,7 +11,11 @@
    setpoints/s (the minimum over UAVs is printed too); the sweep stops after two sizes in a
    row that do not.  Baseline, same run: the same
    control loop with no vehicles (its jitter is what the machine itself adds).
-2. **API under load** (``--api``): ``gcs serve`` (built-in simulator, 10 copters + 1 rover, its
+2. **Cost of forwarding and telemetry logs** (``--taps``, sizes default 10,40): each size flown
+   ``--repeats`` times without and with a forward endpoint (a UDP sink drained by a thread of
+   this process) and ``.tlog`` files, alternating; medians of CPU and control-loop jitter and
+   their ratio (taps / none), measured in the same run.
+3. **API under load** (``--api``): ``gcs serve`` (built-in simulator, 10 copters + 1 rover, its
    own process) and an open-loop load at 1,000 requests per second for 60 s from this process
    (the request mix and client of ``bench.bench_api``): p50 / p99 latency, errors, the rate
    reached, and the station's control-loop jitter over the same window (``/api/health``).
@@ -140,9 +144,10 @@ class Probe:
         vehicle.follow = follow
 
 
-async def one_size(n: int, measure_s: float) -> SizeResult:
+async def one_size(n: int, measure_s: float, taps: bool = False) -> SizeResult:
     from gcs.station.flown import flown_station, simulator, wait_for_fleet
     from gcs.station.scenario_run import start_escort
+    from gcs.vehicles.mavsdk_tlog import TlogRecorder
 
     layer = min(2.0, 100.0 / max(n, 1))
     s = parse_scenario(TEAM.format(n=n, layer=f"{layer:.3f}", x=5.0 * (n + 2)), f"load-{n}")
@@ -157,8 +162,12 @@ async def one_size(n: int, measure_s: float) -> SizeResult:
     window: dict[str, float] = {}
     try:
         with tempfile.TemporaryDirectory() as tmp:
+            sink = _UdpSink() if taps else None
+            forward = [f"udpout://127.0.0.1:{sink.port}"] if sink is not None else []
+            tlog = TlogRecorder(Path(tmp) / "tlogs") if taps else None
             async with simulator(s, "builtin", 1.0) as sim, \
-                    flown_station(s, sim, Path(tmp) / "m.sqlite", 1.0) as run:
+                    flown_station(s, sim, Path(tmp) / "m.sqlite", 1.0, forward=forward,
+                                  tlog=tlog) as run:
                 station = run.station
                 station.hooks.append(probe)
                 for vid, v in station.vehicles.items():
@@ -189,6 +198,8 @@ async def one_size(n: int, measure_s: float) -> SizeResult:
                          for vid in station.setpoints_sent if vid.startswith("uav-")]
     finally:
         Mission.on_telemetry = original  # type: ignore[method-assign]
+        if taps and sink is not None:
+            sink.close()
     dev = [abs(b - a - 0.1) * 1000 for a, b in itertools.pairwise(probe.ticks)]
     loop_hz = (len(probe.ticks) - 1) / (probe.ticks[-1] - probe.ticks[0])
     return SizeResult(n, int(window["formed"]), loop_hz, 100.0 * cpu / wall, _pct(dev, 0.5),
@@ -222,6 +233,58 @@ def team_sizes(sizes: list[int], measure_s: float) -> None:
     print(f"largest team held (p99 jitter < {JITTER_LIMIT_MS:g} ms, median UAV >= "
           f"{MIN_SETPOINT_HZ:g} setpoints/s): {largest} UAVs "
           f"(load average now {os.getloadavg()[0]:.2f})")
+
+
+class _UdpSink:
+    """A forward endpoint's client: a UDP socket drained by a thread."""
+
+    def __init__(self) -> None:
+        import socket
+        import threading
+
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.2)
+        self.port = int(self.sock.getsockname()[1])
+        self.received = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._drain, daemon=True)
+        self._thread.start()
+
+    def _drain(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self.sock.recv(65536)
+                self.received += 1
+            except OSError:
+                continue
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2)
+        self.sock.close()
+
+
+def taps_cost(sizes: list[int], measure_s: float, repeats: int) -> None:
+    print(f"bench_fleet_load --taps: forwarding (one endpoint) + .tlog files vs none, "
+          f"{repeats} runs each, {measure_s:g} s windows; {os.cpu_count()} CPUs; load average "
+          f"{os.getloadavg()[0]:.2f} at start")
+    print(f"{'UAVs':>5} {'taps':>5} {'CPU %':>6} {'jit p50':>8} {'jit p99':>8} {'sp Hz med':>9}")
+    for n in sizes:
+        got: dict[bool, list[SizeResult]] = {False: [], True: []}
+        for _ in range(repeats):
+            for taps in (False, True):
+                got[taps].append(asyncio.run(one_size(n, measure_s, taps)))
+        med = {t: (statistics.median(r.cpu_pct for r in rs),
+                   statistics.median(r.jitter_p50_ms for r in rs),
+                   statistics.median(r.jitter_p99_ms for r in rs),
+                   statistics.median(r.setpoint_hz_median for r in rs)) for t, rs in got.items()}
+        for t in (False, True):
+            c, j50, j99, hz = med[t]
+            print(f"{n:>5} {'yes' if t else 'no':>5} {c:>6.0f} {j50:>8.2f} {j99:>8.2f} {hz:>9.2f}")
+        (c0, _, j0, _), (c1, _, j1, _) = med[False], med[True]
+        print(f"{n:>5} ratio taps/none: CPU {c1 / max(c0, 1e-6):.2f}, jitter p99 "
+              f"{j1 / max(j0, 1e-6):.2f}", flush=True)
 
 
 # ---- the API under load while the station flies 10 UAVs ------------------------------------
@@ -384,8 +447,14 @@ def main() -> None:
     p.add_argument("--api", action="store_true", help="only the API-under-load part")
     p.add_argument("--api-duration-s", type=float, default=60.0)
     p.add_argument("--api-rate", type=int, default=1000)
+    p.add_argument("--taps", action="store_true",
+                   help="only the cost of forwarding and .tlog files (sizes default 10,40)")
+    p.add_argument("--repeats", type=int, default=3)
     args = p.parse_args()
-    if args.api:
+    if args.taps:
+        sizes = "10,40" if args.sizes == "2,5,10,20,30,40,60" else args.sizes
+        taps_cost([int(x) for x in sizes.split(",")], args.measure_s, args.repeats)
+    elif args.api:
         api_load(args.api_duration_s, args.api_rate)
     else:
         team_sizes([int(x) for x in args.sizes.split(",")], args.measure_s)
