@@ -50,6 +50,7 @@ class ForwardedClient:
         self.counts: Counter[tuple[int, str]] = Counter()
         self.modes: dict[int, list[int]] = {}
         self.acks: list[tuple[int, int, int]] = []  # (from system, command, result)
+        self.sent_mode = False
         self.send_mode: tuple[int, int] | None = None
         self.stop = threading.Event()
 
@@ -65,6 +66,7 @@ class ForwardedClient:
                 self.send_mode = None
                 self.conn.mav.command_long_send(sysid, 1, mavutil.mavlink.MAV_CMD_DO_SET_MODE,
                                                 0, 1, mode, 0, 0, 0, 0, 0)
+                self.sent_mode = True
             if time.monotonic() - last_hb > 0.5 and self.peer_known():
                 self.conn.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS,
                                              mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
@@ -76,7 +78,7 @@ class ForwardedClient:
             self.counts[(src, kind)] += 1
             if kind == "HEARTBEAT":
                 self.modes.setdefault(src, []).append(int(msg.custom_mode))
-            elif kind == "COMMAND_ACK" and msg.target_system == 255:
+            elif kind == "COMMAND_ACK":  # to the station: the command went out with its id
                 self.acks.append((src, int(msg.command), int(msg.result)))
         self.conn.close()
 
@@ -116,7 +118,7 @@ async def test_forwarded_client_sees_every_vehicle_and_commands_them_and_tlogs_a
                 if mission.formed_time_s is not None and not formed:
                     formed.append(now)
                 if formed and now - formed[0] >= ESCORT_S and client.send_mode is None and (
-                        not client.acks and mission.uavs[victim].role == UavRole.ESCORTING):
+                        not client.sent_mode and mission.uavs[victim].role == UavRole.ESCORTING):
                     client.send_mode = (victim_sysid, LOITER)
 
             station.hooks.append(pilot_at_qgc)
@@ -148,6 +150,7 @@ async def test_forwarded_client_sees_every_vehicle_and_commands_them_and_tlogs_a
             assert abs(got - station_got) <= 0.01 * station_got + 2, (sysid, kind, got,
                                                                      station_got)
     # --- and what the client sent reached the vehicle -------------------------------------------
+    # the vehicle's answer (to the station, whose id the command carried) was forwarded too
     assert (victim_sysid, mavutil.mavlink.MAV_CMD_DO_SET_MODE, 0) in client.acks
     assert client.modes[victim_sysid][-1] == LOITER
     assert [e.data["uav_id"] for e in takeovers] == [victim]
