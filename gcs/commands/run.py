@@ -12,6 +12,7 @@ import asyncio
 import contextlib
 import logging
 import math
+import os
 import signal
 import sys
 import tempfile
@@ -46,6 +47,12 @@ def register(subparsers: Any) -> None:
                              "MAVSDK's timeouts are scaled by it")
     parser.add_argument("--db", type=Path, default=None,
                         help="mission database (default: DIR/mission.sqlite, started fresh)")
+    parser.add_argument("--forward", metavar="ADDR", action="append", default=[],
+                        help="builtin/ardupilot: forward every vehicle's MAVLink traffic to this "
+                             "endpoint too, e.g. udpout://127.0.0.1:14550 for QGroundControl "
+                             "(repeatable; GCS_FORWARD, comma-separated)")
+    parser.add_argument("--no-tlog", action="store_true",
+                        help="builtin/ardupilot: do not write the vehicles' .tlog files into DIR")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(handler=_handle)
 
@@ -118,6 +125,7 @@ def _handle(args: argparse.Namespace) -> int:
     if args.db is None and db.exists():
         db.unlink()
     (out / "summary.json").unlink(missing_ok=True)  # a stopped run says whether it wrote one
+    forward = forward_setting(args.forward)
     progress = Progress(scenario.duration_s, not args.quiet)
     stop = StopOnSignal()
     stop.until_the_loop_runs()
@@ -134,7 +142,7 @@ def _handle(args: argparse.Namespace) -> int:
                 print(f"--speedup auto: flying at {args.speedup:g}x")
             summary = asyncio.run(stop.around(
                 run_flown(scenario, out, db, mode, progress, backend=args.backend,
-                          speedup=args.speedup)))
+                          speedup=args.speedup, forward=forward, tlog=not args.no_tlog)))
     except asyncio.CancelledError:
         if stop.signum is None:
             raise
@@ -234,6 +242,14 @@ def all_events(station: Any) -> list[Any]:
     """Every event of a station's mission (kept for callers of the command's old helper; the
     station's store has it: :meth:`gcs.station.store.MissionStore.all_events`)."""
     return list(station.store.all_events())
+
+
+def forward_setting(given: list[str]) -> list[str]:
+    """``--forward`` endpoints, else ``GCS_FORWARD`` (comma-separated), checked."""
+    from gcs.vehicles.mavsdk_hub import check_forward_url
+
+    urls = given or [u for u in os.environ.get("GCS_FORWARD", "").split(",") if u.strip()]
+    return [check_forward_url(u) for u in urls]
 
 
 def temp_db() -> Path:

@@ -15,10 +15,10 @@ import asyncio
 import contextlib
 import logging
 import time
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator, Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gcs.errors import ConnectionFailed, SimulatorError, VehicleTimeout
 from gcs.scenario import FaultKind, Scenario
@@ -41,6 +41,9 @@ from gcs.vehicles.base import Vehicle, VehicleKind
 
 __all__ = ["Simulator", "flown_station", "free_port_base", "ports_free", "run_flown",
            "simulator", "wait_for_fleet"]
+
+if TYPE_CHECKING:
+    from gcs.vehicles.mavsdk_tlog import TlogRecorder
 
 log = logging.getLogger(__name__)
 
@@ -100,7 +103,8 @@ class FlownRun:
 
 @contextlib.asynccontextmanager
 async def flown_station(
-    scenario: Scenario, sim: Simulator, db: Path, speedup: float
+    scenario: Scenario, sim: Simulator, db: Path, speedup: float, *,
+    forward: Sequence[str] = (), tlog: TlogRecorder | None = None,
 ) -> AsyncIterator[FlownRun]:
     """One station session: a MAVSDK hub and vehicles on ``sim``, the station on ``db``.
 
@@ -110,8 +114,8 @@ async def flown_station(
     from gcs.vehicles.mavsdk_hub import MavsdkHub, transfer_timeout_s
 
     n = scenario.fleet.uav_count + scenario.convoy.rover_count
-    async with MavsdkHub(max_workers=max(16, 8 + 4 * n),
-                         timeout_s=transfer_timeout_s(speedup)) as hub:
+    async with MavsdkHub(max_workers=max(16, 8 + 4 * n), timeout_s=transfer_timeout_s(speedup),
+                         forward=forward, tlog=tlog) as hub:
         vehicles = await connect_vehicles(hub, scenario, sim.tcp_ports)
         try:
             station, recorder, clock, console = _flown_station(scenario, vehicles, db, sim,
@@ -130,17 +134,23 @@ async def run_flown(
     scenario: Scenario, out: Path, db: Path, mode: str, progress: TickHook | None = None,
     *, backend: str = "builtin", speedup: float = 10.0,
     extra_hooks: tuple[TickHook, ...] = (), console: list[str] | None = None,
+    forward: Sequence[str] = (), tlog: bool = False,
 ) -> dict[str, Any]:
     """Start the simulator, fly the whole scenario, write the report to ``out``.
 
     The report is written however the run ends: the mission complete or out of time, the
     simulator gone (then :class:`SimulatorError` is raised after the report is written, which
     says how it ended in ``end_reason``), or cancelled (a signal: ``end_reason`` is the
-    cancellation's message; the cancellation goes on after the report)."""
+    cancellation's message; the cancellation goes on after the report).
+
+    With ``tlog``, every vehicle's MAVLink traffic is written as ``.tlog`` files beside the
+    report; ``forward``: extra MAVLink endpoints (:class:`gcs.vehicles.mavsdk_hub.MavsdkHub`)."""
     from gcs.report import RunResult, write_report
+    from gcs.vehicles.mavsdk_tlog import TlogRecorder
 
     async with simulator(scenario, backend, speedup) as sim, \
-            flown_station(scenario, sim, db, speedup) as run:
+            flown_station(scenario, sim, db, speedup, forward=forward,
+                          tlog=TlogRecorder(out) if tlog else None) as run:
         station = run.station
         if console is not None:  # lines the caller adds while it runs go to the simulator
             station.hooks.insert(0, _Forward(console, run.console))

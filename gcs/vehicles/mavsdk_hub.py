@@ -6,6 +6,10 @@ address).  Its blocking C calls run on this hub's :class:`~concurrent.futures.Th
 to the ``gcs.vehicles.mavsdk`` logger instead of stdout, a line that repeats (a dead link's
 "Sending message failed", dozens a second) summarised by :class:`~gcs.vehicles.mavsdk_log.
 RepeatSummary`: once when it starts, a count every 10 s while it lasts, once when it ends.
+
+Forward endpoints (``forward=["udpout://127.0.0.1:14550"]``, ``gcs serve/run --forward``) and
+telemetry logs (``tlog=TlogRecorder(...)``) are fed by one tap on every message MAVSDK receives
+and sends (:mod:`gcs.vehicles.mavsdk_tlog`, :mod:`gcs.vehicles.mavsdk_forward`).
 """
 
 from __future__ import annotations
@@ -14,18 +18,22 @@ import asyncio
 import contextlib
 import ctypes
 import functools
+import json
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, TypeVar
 
 import mavsdk.asyncio as mavsdk_aio
 import mavsdk.logging as mavsdk_logging
+from mavsdk.plugins.mavlink_direct import MavlinkDirect, MavlinkMessage
 
 from gcs.errors import ConnectionFailed
+from gcs.vehicles.mavsdk_forward import MavlinkForwarder, check_forward_url
 from gcs.vehicles.mavsdk_log import RepeatSummary
+from gcs.vehicles.mavsdk_tlog import MessageTap, Sink, TlogRecorder
 
 logger = logging.getLogger(__name__)
 mavsdk_logger = logging.getLogger("gcs.vehicles.mavsdk")
@@ -89,8 +97,13 @@ class MavsdkHub:
     """Owns the Mavsdk instance; use ``async with MavsdkHub() as hub``."""
 
     def __init__(self, *, max_workers: int = DEFAULT_WORKERS,
-                 timeout_s: float = MAVSDK_TIMEOUT_S) -> None:
+                 timeout_s: float = MAVSDK_TIMEOUT_S, forward: Sequence[str] = (),
+                 tlog: TlogRecorder | None = None) -> None:
         self.timeout_s = timeout_s  # see MAVSDK_TIMEOUT_S
+        self.forwarder = MavlinkForwarder(forward) if forward else None
+        self.tlog = tlog
+        self._tap: MessageTap | None = None
+        self._direct: dict[int, Any] = {}  # MavlinkDirect per system, for forwarded messages
         self._executor = ThreadPoolExecutor(max_workers, thread_name_prefix="mavsdk")
         self._sdk: mavsdk_aio.Mavsdk | None = None
         self._systems: dict[int, mavsdk_aio.System] = {}
@@ -117,6 +130,33 @@ class MavsdkHub:
             _flush_mavsdk_log_periodically(), name="mavsdk-log-flush")
         if self.timeout_s != MAVSDK_TIMEOUT_S:
             self._set_timeout(self._sdk, self.timeout_s)
+        sinks: list[Sink] = [s for s in (self.tlog, self.forwarder) if s is not None]
+        if self.forwarder is not None:
+            await self.forwarder.start(self._deliver)
+        if sinks:
+            self._tap = MessageTap(sinks)
+            self._tap.attach(self._sdk._mavsdk)
+            if self.tlog is not None:
+                logger.info("writing every vehicle's MAVLink traffic to %s", self.tlog.folder)
+
+    @property
+    def tap_dropped(self) -> int:
+        """Messages the tap could not pack (see MessageTap.dropped)."""
+        return self._tap.dropped if self._tap is not None else 0
+
+    def _deliver(self, sysid: int, name: str, fields: dict[str, Any]) -> None:
+        """A forwarded client's message to vehicle ``sysid``, through the station's link."""
+        system = self._systems.get(sysid)
+        if system is None or self._sdk is None:
+            return
+        direct = self._direct.get(sysid)
+        if direct is None:
+            direct = self._direct[sysid] = MavlinkDirect(self.raw_system(system))
+        message = MavlinkMessage(name, 0, 0, sysid, int(fields.get("target_component", 1)),
+                                 json.dumps(fields))
+        future = asyncio.get_running_loop().run_in_executor(
+            self._executor, direct.send_message, message)
+        future.add_done_callback(functools.partial(_log_failure, name, sysid))
 
     @staticmethod
     def _set_timeout(sdk: mavsdk_aio.Mavsdk, timeout_s: float) -> None:
@@ -231,6 +271,16 @@ class MavsdkHub:
     async def aclose(self) -> None:
         sdk, self._sdk = self._sdk, None
         if sdk is not None:
+            if self._tap is not None:
+                self._tap.detach()
+            if self.tlog is not None:
+                self.tlog.close()
+            if self.forwarder is not None:
+                self.forwarder.close()
+            for direct in self._direct.values():
+                with contextlib.suppress(Exception):
+                    direct.destroy()
+            self._direct.clear()
             for system in self._systems.values():
                 with contextlib.suppress(Exception):
                     self.raw_system(system).destroy()
@@ -242,3 +292,11 @@ class MavsdkHub:
             self._log_flusher.cancel()
             self._log_flusher = None
             _flush_mavsdk_log(everything=True)
+
+
+def _log_failure(name: str, sysid: int, future: Any) -> None:
+    if not future.cancelled() and (exc := future.exception()) is not None:
+        logger.debug("a forwarded %s to system %d was not sent: %s", name, sysid, exc)
+
+
+__all__ = ["MavsdkHub", "check_forward_url", "normalize_url", "transfer_timeout_s"]
