@@ -51,6 +51,14 @@ class LoopLag:
         self._last_tick_s: float | None = None
         self._warned_wall: float | None = None
 
+    def reset(self) -> None:
+        """Count from here (the mission's start): connecting and the first sight of each
+        vehicle's clock are not the loop falling behind."""
+        self.ticks = self.late_ticks = 0
+        self.max_late_s = self.late_total_s = 0.0
+        self.vehicle_lag_corrected_s.clear()
+        self._last_tick_s = None
+
     def tick(self, now_s: float) -> None:
         last, self._last_tick_s = self._last_tick_s, now_s
         if last is None:

@@ -215,6 +215,7 @@ async def run_flown(
         station.hooks += [h for h in (progress, *extra_hooks) if h is not None]
         wall0 = time.monotonic()
         await wait_for_fleet(station)
+        run.clock.lag.reset()  # the loop's lag is measured over the mission only
         sim0 = run.clock.now_s()
         await start_escort(station)
         await station.run()

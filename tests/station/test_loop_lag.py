@@ -86,3 +86,14 @@ def test_a_vehicle_within_the_bound_is_left_alone(wall: FakeWall) -> None:
         got = clock.observe(tel("uav-2", 500.0 + 0.09 * i)).time_s
         assert got == pytest.approx(10.0 + 0.09 * i)  # its own clock, aligned at first sight
     assert clock.lag.vehicle_lag_corrected_s == {}
+
+
+def test_reset_counts_from_the_mission_start() -> None:
+    lag = LoopLag(0.1)
+    for t in (0.0, 5.0, 5.1):  # the first sight of a vehicle's clock: a jump
+        lag.tick(t)
+    assert lag.late_ticks == 1
+    lag.reset()
+    for i in range(10):
+        lag.tick(5.2 + 0.1 * i)
+    assert lag.ticks == 9 and lag.late_ticks == 0 and lag.kept_up
