@@ -32,6 +32,7 @@ from sitl import physics
 from sitl.battery import Battery
 from sitl.frame import LocalOrigin
 from sitl.ftp import on_file_transfer_protocol
+from sitl.guided_item import fly_here
 from sitl.mission import MissionStore
 from sitl.modes import Command, behaviour_for
 from sitl.params import ParamTable, common_params
@@ -377,26 +378,10 @@ class SimVehicle:
             self.send_now(mav.MAVLINK_MSG_ID_MISSION_CURRENT)
 
     def _on_mission_item(self, msg: Any, is_int: bool) -> None:
-        """A mission item; ``current = 2`` is the guided "fly here" (3: change altitude only),
-        as ArduPilot: flown in GUIDED mode and answered with a MISSION_ACK."""
-        if msg.current not in (2, 3) or getattr(msg, "mission_type", 0) != 0:
+        if msg.current in (2, 3) and getattr(msg, "mission_type", 0) == 0:
+            fly_here(self, msg, is_int)  # the guided "fly here", not a mission upload
+        else:
             self.mission.on_item(self, msg, is_int)
-            return
-        lat, lon = (msg.x / 1e7, msg.y / 1e7) if is_int else (msg.x, msg.y)
-        if msg.current == 3:  # altitude only: here, at the new height
-            lat, lon = self.position_deg
-        frame = {mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: mav.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                 mav.MAV_FRAME_GLOBAL_INT: mav.MAV_FRAME_GLOBAL}.get(msg.frame, msg.frame)
-        ok = self.mode == self.behaviour.guided_mode and self.armed
-        if ok:
-            cmd = Command(mav.MAV_CMD_DO_REPOSITION, (-1.0, 0.0, 0.0, math.nan, lat, lon, msg.z),
-                          frame, False)
-            try:
-                ok = self.behaviour.handle_command(self, cmd) == mav.MAV_RESULT_ACCEPTED
-            except ValueError:
-                ok = False
-        result = mav.MAV_MISSION_ACCEPTED if ok else mav.MAV_MISSION_ERROR
-        self.mav.mission_ack_send(msg.get_srcSystem(), msg.get_srcComponent(), result, 0)
 
     def _mission_from_here(self, handler: Callable[[SimVehicle, Any], None], msg: Any) -> None:
         self.mission_channel = self.reply_channel  # its retries go where the transfer is

@@ -145,3 +145,32 @@ def _fields(state: object) -> dict[str, object]:
     from dataclasses import fields
 
     return {f.name: getattr(state, f.name) for f in fields(state)}  # type: ignore[arg-type]
+
+
+async def test_guided_fly_here_is_acknowledged_and_driven_only_in_guided() -> None:
+    async with running_world(parse_vehicles("rover"), speedup=5, udp=False,
+                             position_delay_s=0.5) as world:
+        v = world.vehicles[0]
+        c = await MavClient.connect(v.tcp_port)
+        await c.recv("HEARTBEAT", 3)
+        await c.recv("HOME_POSITION", 5, ever=True)
+        lat, lon = v.origin.to_geo(0.0, 20.0)
+
+        async def fly_here() -> int:
+            c.drain()
+            c.send(c.mav.mission_item_int_encode(
+                1, 1, 0, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mav.MAV_CMD_NAV_WAYPOINT, 2, 0,
+                0, 0, 0, 0, round(lat * 1e7), round(lon * 1e7), 0.0, 0))
+            return int((await c.recv("MISSION_ACK", 2)).type)
+
+        stored = v.mission.count
+        assert await c.command(1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ACCEPTED
+        assert await fly_here() == mav.MAV_MISSION_ERROR  # not in GUIDED: refused
+        assert await c.set_mode(1, 15) == ACCEPTED
+        assert await fly_here() == mav.MAV_MISSION_ACCEPTED
+        assert v.mission.count == stored  # the stored mission is not touched
+        async with asyncio.timeout(20):
+            while abs(v.state.y_m - 20.0) > 2.0:
+                await asyncio.sleep(0.05)
+        assert abs(v.state.x_m) < 2.0
+        await c.aclose()
