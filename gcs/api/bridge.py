@@ -48,6 +48,7 @@ from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
 
 from gcs.api.errors import StationUnavailable
+from gcs.api.mission_facts import CoverageWindow, StationFacts
 from gcs.api.runtime import StationRuntime
 from gcs.geo import EnuPoint, LocalFrame
 from gcs.scenario import Scenario
@@ -98,6 +99,9 @@ class StationBridge:
         self._published: tuple[int, MissionSnapshot] = (0, station.mission.snapshot())
         self._threats: tuple[int, dict[str, Threat]] = (-1, {})
         self.closed = False
+        # read-only: the dashboard's fixed numbers (defaults for a mission without a config)
+        self.facts = StationFacts.of(getattr(station.mission, "config", None))
+        self.coverage = CoverageWindow()  # covered or not at each tick (the last minute's share)
 
     # ---- the station thread's side --------------------------------------------------------
 
@@ -108,6 +112,7 @@ class StationBridge:
     def on_tick(self, mission: Mission, now_s: float) -> None:  # a station tick hook
         self._gate.ticked()
         self.publish()
+        self.coverage.record(self._published[1])
 
     def _enqueue(self, item: _Write[Any]) -> None:  # on the station loop
         if self.closed:
@@ -298,6 +303,9 @@ class StationBridge:
     async def command(self, kind: CommandKind) -> MissionSnapshot:
         return await self._on_station(lambda: self._station.command(kind))
 
+    async def release_uav(self, uav_id: str) -> MissionSnapshot:
+        return await self._on_station(lambda: self._station.release_uav(uav_id))
+
 
 @dataclass(eq=False)
 class _Write(Generic[T]):
@@ -364,8 +372,12 @@ class StationThread:
         self._api_loop = asyncio.get_running_loop()
         self._thread = threading.Thread(target=self._run, name="station", daemon=True)
         self._thread.start()
+        ready = asyncio.wrap_future(self._ready)
+        # cancelled while starting, nobody awaits it any more: what the start-up ended with
+        # (its own cancellation) is not an error to log
+        ready.add_done_callback(lambda f: f.cancelled() or f.exception())
         try:
-            runtime, bridge = await asyncio.shield(asyncio.wrap_future(self._ready))
+            runtime, bridge = await asyncio.shield(ready)
         except asyncio.CancelledError:
             await self.stop()
             raise

@@ -9,9 +9,11 @@ option is also a setting (``GCS_*`` environment variables, or a TOML file given 
 from __future__ import annotations
 
 import argparse
+import asyncio
 import contextlib
 import errno
 import logging
+import signal
 import socket
 import sys
 from typing import Any
@@ -69,6 +71,7 @@ def run_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from gcs.api.app import create_app
+    from gcs.commands.serve_signals import StoppableServer, Terminated, signals_as_exceptions
     from gcs.settings import load_settings
 
     overrides: dict[str, Any] = {
@@ -98,14 +101,24 @@ def run_serve(args: argparse.Namespace) -> int:
                             access_log=args.access_log,
                             log_level="info" if args.access_log else "warning",
                             ws="websockets-sansio", timeout_graceful_shutdown=3)
-    quiet = _DropStartupTraceback(app)
+    server = StoppableServer(config)
+    quiet = _DropStartupTraceback(app, server)
     logging.getLogger("uvicorn.error").addFilter(quiet)
     try:
-        with contextlib.suppress(KeyboardInterrupt):  # uvicorn re-raises Ctrl-C after shutdown
-            uvicorn.Server(config).run()
+        # uvicorn re-raises the signal it stopped on after its shutdown: with these handlers
+        # in place that ends here (SIGINT: KeyboardInterrupt; SIGTERM: _StoppedBy) instead of
+        # killing the process before it says so
+        with signals_as_exceptions(), contextlib.suppress(KeyboardInterrupt, Terminated):
+            server.run()
     except SystemExit:  # uvicorn exits when the lifespan start-up failed
         if app.state.startup_error is None:
             raise
+    except asyncio.CancelledError:  # a signal during the start-up (see _Server)
+        pass
+    if server.stopped_by is not None and not server.started:  # it never served
+        name = signal.Signals(server.stopped_by).name
+        print(f"gcs serve: stopped by {name} during its start-up (station and vehicles closed)")
+        return 128 + server.stopped_by
     if app.state.startup_error is not None:  # the station could not start: one sentence
         raise app.state.startup_error
     print("gcs serve: stopped (station and vehicles closed)")
@@ -114,12 +127,16 @@ def run_serve(args: argparse.Namespace) -> int:
 
 class _DropStartupTraceback(logging.Filter):
     """uvicorn logs a failed lifespan start-up with a traceback; when the cause is one of ours
-    (it has a sentence for the operator), drop those records and let the CLI print the
-    sentence."""
+    (it has a sentence for the operator), or a signal that stopped the start-up (the CLI says
+    so), drop those records and let the CLI print the sentence."""
 
-    def __init__(self, app: Any) -> None:
+    def __init__(self, app: Any, server: Any) -> None:
         super().__init__()
         self.app = app
+        self.server = server
 
     def filter(self, record: logging.LogRecord) -> bool:
-        return self.app.state.startup_error is None or record.levelno < logging.ERROR
+        if record.levelno < logging.ERROR:
+            return True
+        stopped_starting = self.server.stopped_by is not None and not self.server.started
+        return self.app.state.startup_error is None and not stopped_starting

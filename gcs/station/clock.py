@@ -138,7 +138,8 @@ class VehicleClock:
     other vehicle's link timeout) is not moved by it.  A vehicle that keeps talking but whose
     clock falls behind the mission clock by more than ``MAX_VEHICLE_LAG_S`` (it runs slower
     than the others: separate simulator processes under load) is pulled up to that bound, so
-    it is not taken for a lost link; the total correction per vehicle is kept in ``lag``.
+    it is not taken for a lost link (a real SITL instance starved of CPU, or one stopped and
+    continued: what it sends now is news); the total correction per vehicle is in ``lag``.
     """
 
     def __init__(self, period_s: float = 0.1, speedup: float = 1.0) -> None:
@@ -189,7 +190,10 @@ class VehicleClock:
                 lead = aligned - wall * self.speedup
             lead = max(lead, best_lead)
         if self._now is not None and aligned < self._now - MAX_VEHICLE_LAG_S:
-            behind = self._now - MAX_VEHICLE_LAG_S - aligned
+            # A vehicle that talked all along is pulled up to the bound; one that comes back
+            # from a silence (stopped and continued: SIGSTOP / SIGCONT) sends news, stamped now.
+            resumed = last is not None and wall - last[2] >= SILENT_FLEET_WALL_S
+            behind = self._now - (0.0 if resumed else MAX_VEHICLE_LAG_S) - aligned
             aligned += behind
             self._offsets[vid] = tel.time_s - aligned
             lag = self.lag.vehicle_lag_corrected_s

@@ -30,6 +30,7 @@ class UavRole(StrEnum):
     INSPECTING = "inspecting"  # within the inspection radius, dwelling for the inspection time
     RETURNING = "returning"  # flying at Va back to the convoy after an inspection
     LOST = "lost"  # link lost: out of protection and dispatch
+    TAKEN_OVER = "taken-over"  # its mode was changed from outside: not commanded until released
     RETURNING_TO_LAUNCH = "returning-to-launch"  # fuel reserve reached or operator's return-all
 
 
@@ -103,6 +104,8 @@ class EventKind(StrEnum):
     GEOFENCE_CLAMPED = "geofence-clamped"
     VEHICLE_ERROR = "vehicle-error"
     STATION_RESUMED = "station-resumed"
+    TAKEOVER = "takeover"  # a UAV's mode was changed from outside (gcs.station.takeover)
+    RELEASED = "released"  # the operator released a taken-over UAV to the station
 
 
 @dataclass(frozen=True)
@@ -193,6 +196,7 @@ class UavState:
     battery_remaining_frac: float | None = None
     assigned_threat_id: str | None = None
     last_telemetry_s: float | None = None  # mission clock of the last snapshot
+    armed: bool | None = None  # as the vehicle reports it (None before its first telemetry)
 
     @property
     def speed_m_s(self) -> float:
@@ -278,6 +282,11 @@ class ProtectionSlot:
     phase_s: float  # this UAV's offset in the schedule (its entry / meeting time)
     reference: EnuPoint  # where its reference is now
     in_convoy_circle: bool  # this UAV is within r of the convoy now
+    # the circle its reference is on now (static: its orbit; moving: the arc's turn); planes
+    # fly it as a GUIDED loiter (gcs.station.plane_guidance)
+    orbit_center: EnuPoint | None = None
+    orbit_radius_m: float | None = None
+    orbit_clockwise: bool | None = None
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,7 @@ from gcs.geo import EnuPoint, GeoPoint, LocalFrame
 
 TOKEN = "test-operator-token-0123456789"
 START_TIMEOUT_S = 30.0
+SHED_RETRY_S = 10.0
 
 
 def free_port() -> int:
@@ -41,7 +42,14 @@ class Server:
         return {"Authorization": f"Bearer {TOKEN}"}
 
     def get(self, path: str, **kw: Any) -> Any:
+        """GET, retried (at most 10 s) while the server sheds load with 503 + Retry-After, as a
+        client is told to: on a busy CI machine reads are shed now and then."""
+        deadline = time.monotonic() + SHED_RETRY_S
         r = self.client.get(path, **kw)
+        while r.status_code == 503 and "retry-after" in r.headers and (
+                time.monotonic() < deadline):
+            time.sleep(0.5)
+            r = self.client.get(path, **kw)
         assert r.status_code == 200, r.text
         return r.json()
 
@@ -64,11 +72,12 @@ class Server:
 
 @contextlib.contextmanager
 def running_server(tmp: Path, *, speedup: float = 5.0, env: dict[str, str] | None = None,
-                   args: tuple[str, ...] = (), global_args: tuple[str, ...] = ()
-                   ) -> Iterator[Server]:
+                   args: tuple[str, ...] = (), global_args: tuple[str, ...] = (),
+                   port: int | None = None) -> Iterator[Server]:
     """``gcs [global_args] serve --port P [args]`` with the token ``TOKEN`` (unless ``env``
-    sets ``GCS_API_TOKEN`` to "", then it is generated and read from the first output lines)."""
-    port = free_port()
+    sets ``GCS_API_TOKEN`` to "", then it is generated and read from the first output lines);
+    ``P`` a free port unless given (a restart on the same port)."""
+    port = port or free_port()
     full_env = {**os.environ, "GCS_API_TOKEN": TOKEN, "GCS_DATABASE": str(tmp / "mission.db"),
                 "GCS_SPEEDUP": str(speedup), **(env or {})}
     full_env.pop("GCS_CONFIG", None)
