@@ -162,6 +162,7 @@ async def run_flown(
         watch = asyncio.get_running_loop().create_task(sim.watch(), name="simulator-watch")
         try:
             await wait_for_fleet(station, gone=lambda: sim.gone is not None)
+            run.clock.lag.reset()  # the loop's lag is measured over the mission only
             sim0 = run.clock.now_s()
             if sim.gone is None:
                 await start_escort(station)
