@@ -51,6 +51,9 @@ class FuelModelConfig(_Model):
 
 class FleetModel(_Model):
     uav_kind: Literal["copter", "plane"] = "copter"
+    # planes, on a return home (the fuel reserve): ArduPlane's own landing sequence
+    # (DO_LAND_START / NAV_LAND) or RTL's loiter over home
+    plane_return: Literal["land", "loiter"] = "land"
     uav_count: int = Field(ge=1, le=60)
     turn_radius_m: Positive  # R: the radius the protection references are flown at
     camera_radius_m: Positive  # r: the camera disk's radius on the ground

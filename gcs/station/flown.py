@@ -133,10 +133,11 @@ async def connect_vehicles(hub: Any, scenario: Scenario, ports: list[int]) -> di
     for port in ports:
         await hub.add_connection(f"tcpout://127.0.0.1:{port}")
     vehicles: dict[str, Any] = {}
+    land = scenario.fleet.plane_return == "land"
     try:
         async with asyncio.TaskGroup() as tg:
             for sysid, (vid, kind) in enumerate(ids, start=1):
-                tg.create_task(_connect_one(hub, frame, sysid, vid, kind, vehicles))
+                tg.create_task(_connect_one(hub, frame, sysid, vid, kind, vehicles, land))
     except BaseExceptionGroup as eg:
         for v in vehicles.values():
             await v.aclose()
@@ -147,11 +148,12 @@ async def connect_vehicles(hub: Any, scenario: Scenario, ports: list[int]) -> di
 
 
 async def _connect_one(hub: Any, frame: Any, sysid: int, vid: str, kind: VehicleKind,
-                       out: dict[str, Any]) -> None:
+                       out: dict[str, Any], land_on_return: bool = False) -> None:
     from gcs.vehicles.mavsdk_driver import MavsdkVehicle
 
     for attempt in range(CONNECT_ATTEMPTS):
-        vehicle = MavsdkVehicle(hub, sysid, frame, vehicle_id=vid, kind=kind)
+        vehicle = MavsdkVehicle(hub, sysid, frame, vehicle_id=vid, kind=kind,
+                                land_on_return=land_on_return)
         try:
             await vehicle.connect(CONNECT_TIMEOUT_S / CONNECT_ATTEMPTS)
         except (ConnectionFailed, VehicleTimeout) as exc:

@@ -16,7 +16,9 @@ error translation; everything that differs between ArduCopter, ArduPlane and Ard
   param3 (ArduPlane takes it only when positive) and the direction in param4 (0 clockwise,
   1 counter-clockwise), each resent only when it changes; a position setpoint is a reposition to
   that point; hold is LOITER (12); RTL is 11.  ``flight_limits`` reads AIRSPEED_MIN/MAX and
-  ROLL_LIMIT_DEG (the names before 4.5: ARSPD_FBW_MIN/MAX, LIM_ROLL_CD).
+  ROLL_LIMIT_DEG (the names before 4.5: ARSPD_FBW_MIN/MAX, LIM_ROLL_CD).  With
+  ``land_on_return`` a return is ArduPlane's own landing (a DO_LAND_START / approach / NAV_LAND
+  mission flown in AUTO) instead of RTL's loiter over home.
   A plane's first arm right after it reports healthy can be refused, so arming retries.
 - **ArduRover**: no take-off; missions through MissionRaw (item 0 is home, a DO_CHANGE_SPEED,
   then the waypoints) that may be replaced while driving or held mid-route (the rover is then
@@ -49,6 +51,10 @@ from gcs.vehicles.base import (
 # MAVLink numbers used below (common.xml).
 MAV_CMD_NAV_WAYPOINT = 16
 MAV_CMD_NAV_TAKEOFF = 22
+MAV_CMD_NAV_LAND = 21
+MAV_CMD_DO_LAND_START = 189
+LAND_APPROACH_M = 400.0  # a plane's landing: the approach waypoint this far from home
+LAND_APPROACH_ALT_M = 40.0
 MAV_CMD_DO_CHANGE_SPEED = 178
 MAV_CMD_DO_REPOSITION = 192
 MAV_FRAME_GLOBAL = 0  # in COMMAND_INT / MISSION_ITEM_INT: lat/lon * 1e7, altitude AMSL
@@ -423,6 +429,7 @@ class ArduPlane(FirmwareStrategy):
     arm_attempts = 6
     arm_backoff_s = 1.0
     speed_resend_m_s = 0.2  # an airspeed demand this close to the last one is not resent
+    land_on_return = False  # True: return_to_launch lands (a landing sequence) instead of RTL
     # (name in ArduPlane 4.5+, older name, scale to SI)
     limit_params: ClassVar[Mapping[str, tuple[str, str, float]]] = {
         "min": ("AIRSPEED_MIN", "ARSPD_FBW_MIN", 1.0),
@@ -507,8 +514,37 @@ class ArduPlane(FirmwareStrategy):
         await super().hold(link)
 
     async def return_to_launch(self, link: FirmwareLink) -> None:
+        """Home: ArduPlane's own landing (``land_on_return``) or RTL (it loiters over home)."""
         self._circle, self._speed_m_s = None, None
-        await super().return_to_launch(link)
+        if not self.land_on_return:
+            await super().return_to_launch(link)
+            return
+        home = link.home
+        if home is None:
+            raise CommandRejected("the plane has not reported its home position; cannot land",
+                                  vehicle=link.vehicle_id)
+        await link.upload_mission_items(landing_items(link.frame, home))
+        # the approach waypoint, not DO_LAND_START: ArduPilot reports the next NAV item as
+        # current after a DO item, so a set_current to the DO item is never answered
+        await link.set_current_mission_item(2)
+        await link.set_mode(self.auto_mode, "switching to AUTO for the landing")
+
+
+def landing_items(frame: LocalFrame, home: GeoPoint) -> list[MissionItemSpec]:
+    """ArduPlane's landing sequence: DO_LAND_START, an approach waypoint ``LAND_APPROACH_M``
+    south of home at ``LAND_APPROACH_ALT_M``, NAV_LAND at home (landing northwards)."""
+    h = frame.to_enu(home)
+    approach = frame.to_geo(EnuPoint(h.x_m, h.y_m - LAND_APPROACH_M, h.z_m))
+    return [
+        MissionItemSpec(0, MAV_FRAME_GLOBAL, MAV_CMD_NAV_WAYPOINT, x=_e7(home.lat_deg),
+                        y=_e7(home.lon_deg), z=home.alt_m, current=1),
+        MissionItemSpec(1, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_DO_LAND_START,
+                        x=_e7(home.lat_deg), y=_e7(home.lon_deg), z=0.0),
+        MissionItemSpec(2, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_NAV_WAYPOINT,
+                        x=_e7(approach.lat_deg), y=_e7(approach.lon_deg), z=LAND_APPROACH_ALT_M),
+        MissionItemSpec(3, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_CMD_NAV_LAND,
+                        x=_e7(home.lat_deg), y=_e7(home.lon_deg), z=0.0),
+    ]
 
 
 class ArduRover(FirmwareStrategy):

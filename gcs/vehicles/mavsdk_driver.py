@@ -27,7 +27,7 @@ from mavsdk.vehicle import Vehicle as MavsdkVehicleType
 
 from gcs.errors import ConnectionFailed, InputError, VehicleError, VehicleTimeout
 from gcs.geo import EnuPoint, GeoPoint, LocalFrame
-from gcs.vehicles.ardupilot import FirmwareStrategy, strategy_for
+from gcs.vehicles.ardupilot import ArduPlane, FirmwareStrategy, strategy_for
 from gcs.vehicles.base import FlightLimits, Setpoint, Telemetry, VehicleKind
 from gcs.vehicles.mavsdk_hub import MavsdkHub
 from gcs.vehicles.mavsdk_link import MavsdkLink
@@ -65,6 +65,7 @@ class MavsdkVehicle:
         kind: VehicleKind | None = None,
         telemetry_rate_hz: float = 10.0,
         takeoff_timeout_s: float = 90.0,
+        land_on_return: bool = False,
     ) -> None:
         if not 1 <= system_id <= 255:
             raise InputError(f"system id {system_id} is not in 1..255")
@@ -76,6 +77,7 @@ class MavsdkVehicle:
         self._kind = kind
         self._rate_hz = telemetry_rate_hz
         self._takeoff_timeout_s = takeoff_timeout_s
+        self._land_on_return = land_on_return  # planes: land (not RTL) on return_to_launch
         self._strategy: FirmwareStrategy | None = None
         self._cache: TelemetryCache | None = None
         self._link: MavsdkLink | None = None
@@ -144,6 +146,8 @@ class MavsdkVehicle:
                 "and system id", vehicle=self.vehicle_id)
         self._kind = kind
         self._strategy = strategy_for(kind)
+        if isinstance(self._strategy, ArduPlane):
+            self._strategy.land_on_return = self._land_on_return
         self._cache = TelemetryCache(loop, self.vehicle_id, kind, self._frame,
                                      self._strategy.mode_name, self._system_id)
         self._link = link = MavsdkLink(self._hub, raw, self._system_id, self.vehicle_id,

@@ -414,3 +414,26 @@ def test_same_mission_compares_what_the_route_is_made_of() -> None:
     assert not same_mission(sent, [back[0], replace(back[1], param2=5.0), *back[2:]])
     assert not same_mission(sent, [*back[:3], replace(back[3], command=21)])  # LAND
     assert not same_mission(sent, [*back[:2], replace(back[2], frame=0), *back[3:]])  # AMSL
+
+
+async def test_plane_return_lands_with_arduplanes_landing_sequence_or_loiters_home() -> None:
+    """land_on_return: DO_LAND_START, an approach 400 m south at 40 m, NAV_LAND at home, flown in
+    AUTO from the approach; without it, RTL (ArduPlane loiters over home)."""
+    link = RecordingLink(snapshot(VehicleKind.PLANE, "GUIDED", z_m=100))
+    plane = ArduPlane()
+    plane.land_on_return = True
+    await plane.return_to_launch(link)
+    (_, items), current, mode = link.calls
+    assert [i.command for i in items] == [ardupilot.MAV_CMD_NAV_WAYPOINT,
+                                          ardupilot.MAV_CMD_DO_LAND_START,
+                                          ardupilot.MAV_CMD_NAV_WAYPOINT,
+                                          ardupilot.MAV_CMD_NAV_LAND]
+    approach = FRAME.to_enu(GeoPoint(items[2].x / 1e7, items[2].y / 1e7, HOME.alt_m))
+    home = FRAME.to_enu(HOME)
+    assert approach.y_m - home.y_m == pytest.approx(-400.0, abs=0.5)
+    assert items[2].z == 40.0 and items[3].z == 0.0
+    assert (items[3].x, items[3].y) == (round(HOME.lat_deg * 1e7), round(HOME.lon_deg * 1e7))
+    assert current == ("current", 2) and mode == ("mode", 10)  # AUTO
+    link.calls.clear()
+    await ArduPlane().return_to_launch(link)
+    assert link.calls == [("mode", 11)]  # RTL
