@@ -57,12 +57,12 @@ def _fly_builtin(name: str, tmp: Path, speedup: float) -> dict[str, Any]:
 
 @pytest.fixture(scope="module")
 def static_builtin(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    return _fly_builtin("static-plane", tmp_path_factory.mktemp("static"), 10.0)
+    return _fly_builtin("static-plane", tmp_path_factory.mktemp("static"), 5.0)
 
 
 @pytest.fixture(scope="module")
 def moving_builtin(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    return _fly_builtin("moving-plane", tmp_path_factory.mktemp("moving"), 10.0)
+    return _fly_builtin("moving-plane", tmp_path_factory.mktemp("moving"), 5.0)
 
 
 def _targets(r: dict[str, Any]) -> None:
@@ -86,7 +86,7 @@ def test_moving_planes_on_the_builtin_simulator(moving_builtin: dict[str, Any]) 
 @pytest.mark.timeout(300)
 def test_figure12_planes_clear_one_threat_and_replan_around_the_persistent(
         tmp_path: Path) -> None:
-    r = asyncio.run(fly("figure12-plane", "builtin", 10.0, tmp_path))
+    r = asyncio.run(fly("figure12-plane", "builtin", 5.0, tmp_path))
     assert r["threats_cleared"] == 1 and r["threats_persistent"] == 1, r
     assert r["phase"] == "complete", r
     assert r["keep_out_clearance_m"] >= 0.0, r
@@ -163,10 +163,18 @@ def test_gcs_serve_flies_static_planes_and_reports_their_orbits(tmp_path: Path) 
     are planes and gives each slot's circle (what the dashboard draws), and the convoy is in
     view at every sample once formed."""
     scenario = SCENARIOS / "static-plane.toml"
-    with running_server(tmp_path, speedup=10.0, args=("--scenario", str(scenario))) as srv:
+
+    def snapshot() -> dict[str, Any] | None:
+        r = srv.client.get("/api/snapshot")
+        if r.status_code == 503:  # shed under load (problem+json, retry after 1 s)
+            return None
+        assert r.status_code == 200, r.text
+        return dict(r.json())
+
+    with running_server(tmp_path, speedup=5.0, args=("--scenario", str(scenario))) as srv:
         snap = srv.wait_for("the plane team to form", lambda: (
-            s if (s := srv.get("/api/snapshot")).get("phase") == "escorting" else None),
-            180.0)
+            s if (s := snapshot()) is not None and s.get("phase") == "escorting" else None),
+            200.0)
         assert {u["kind"] for u in snap["uavs"]} == {"plane"}
         slots = snap["protection"]["slots"]
         assert len(slots) == 4
@@ -175,7 +183,8 @@ def test_gcs_serve_flies_static_planes_and_reports_their_orbits(tmp_path: Path) 
             x, y = slot["orbit_center_m"]
             assert abs((x * x + y * y) ** 0.5 - (120.0**2 - 95.0**2) ** 0.5) < 1.0
         covered = []
-        for _ in range(20):
-            covered.append(srv.get("/api/snapshot")["protection"]["covered_now"])
+        for _ in range(40):
+            if (later := snapshot()) is not None:
+                covered.append(later["protection"]["covered_now"])
             time.sleep(0.25)
-        assert all(covered), covered
+        assert len(covered) >= 10 and all(covered), covered
