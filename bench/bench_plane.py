@@ -207,4 +207,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    # A MAVSDK call still blocked in the hub's thread pool after a vehicle's link died under load
+    # keeps the interpreter's exit waiting for that thread for ever: leave without joining it.
+    os._exit(code)

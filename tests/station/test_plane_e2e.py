@@ -111,7 +111,9 @@ from pathlib import Path
 from bench.bench_plane import fly
 r = asyncio.run(fly(sys.argv[1], "ardupilot", float(sys.argv[2]), Path(sys.argv[3]),
                     scenarios_dir=Path(sys.argv[4])))
-print("RESULT " + json.dumps(r))
+print("RESULT " + json.dumps(r), flush=True)
+import os
+os._exit(0)  # a MAVSDK call left blocked in the hub's pool (link lost) must not hold the exit
 """
 
 
