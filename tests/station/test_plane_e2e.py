@@ -174,16 +174,21 @@ def test_gcs_serve_flies_static_planes_and_reports_their_orbits(tmp_path: Path) 
         return dict(r.json())
 
     with running_server(tmp_path, speedup=5.0, args=("--scenario", str(scenario))) as srv:
-        snap = srv.wait_for("the plane team to form", lambda: (
-            s if (s := snapshot()) is not None and s.get("phase") == "escorting" else None),
-            200.0)
+        snap = srv.wait_for("the team of 4 planes to form", lambda: (
+            s if (s := snapshot()) is not None and s.get("phase") == "escorting"
+            and len(s["protection"]["slots"]) == 4 else None), 200.0)
         assert {u["kind"] for u in snap["uavs"]} == {"plane"}
         slots = snap["protection"]["slots"]
         assert len(slots) == 4
-        for slot in slots:
+        # the four orbits are the same orbit turned by 90 degrees about the convoy: their
+        # centres are sqrt(R^2 - r^2) from their mean (the convoy where it stands)
+        centres = [slot["orbit_center_m"] for slot in slots]
+        mx = sum(c[0] for c in centres) / 4
+        my = sum(c[1] for c in centres) / 4
+        for slot, (x, y) in zip(slots, centres, strict=True):
             assert slot["orbit_radius_m"] == 120.0 and slot["orbit_clockwise"] is False
-            x, y = slot["orbit_center_m"]
-            assert abs((x * x + y * y) ** 0.5 - (120.0**2 - 95.0**2) ** 0.5) < 1.0
+            assert abs(((x - mx) ** 2 + (y - my) ** 2) ** 0.5
+                       - (120.0**2 - 95.0**2) ** 0.5) < 1.0
         covered = []
         for _ in range(40):
             if (later := snapshot()) is not None:
