@@ -512,6 +512,33 @@ def fly(p: Plane) -> dict[str, Any]:
     figures["SET_POSITION_TARGET: closest approach to the target point m"] = far
     figures["SET_POSITION_TARGET: altitude after 40 s m"] = p.pos.alt_m
     del center_before
+    # a mode change forgets the GUIDED_CHANGE_* targets: then the altitude is taken
+    c["after a mode change: DO_SET_MODE LOITER"] = p.set_mode(LOITER)
+    p.pump(sim_s=5.0)
+    loiter_manoeuvre(p, "loiter 100 after LOITER", 100.0, 0.0, 100.0, 0.3, figures, c)
+    for _ in range(3):
+        p.link.mav.set_position_target_global_int_send(
+            0, 1, 1, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 0b110111111000, round(lat * 1e7),
+            round(lon * 1e7), 80.0, 0, 0, 0, 0, 0, 0, 0, 0)
+        p.pump(sim_s=1.0)
+    p.pump(sim_s=40.0)
+    assert p.pos is not None
+    figures["SET_POSITION_TARGET after a mode change: altitude after 40 s m"] = p.pos.alt_m
+
+    # -- RTL: home at RTL_ALTITUDE, loitering at WP_LOITER_RAD (RTL_RADIUS 0)
+    _record(p)
+    t0 = p.t_s
+    c["RTL: NAV_RETURN_TO_LAUNCH"] = p.command(mav.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+    p.wait(lambda: p.pos is not None and math.hypot(p.pos.east_m, p.pos.north_m) < 150.0,
+           150.0)
+    figures["RTL: time to 150 m from home s"] = p.t_s - t0
+    p.pump(sim_s=1.5 * 2 * math.pi * 96.0 / 22.0 + 20.0)
+    p.recording = False
+    f = circle_figures(p.track, (0.0, 0.0), t0, 80.0)
+    figures["RTL: loiter radius m"] = f["radius_m"]
+    figures["RTL: loiter direction"] = f["direction"]
+    figures["RTL: altitude m"] = p.pos.alt_m
+    figures["RTL: mode"] = float(p.mode)
 
     # -- landing: DO_LAND_START -> approach waypoint -> NAV_LAND at a point 300 m from home
     land_e, land_n = p.geo(0.0, 300.0)

@@ -94,7 +94,7 @@ class PlaneParams:
     takeoff_vert_accel_m_s2: float = 5.0  # how sharply it levels off at the take-off altitude
     rotate_speed_m_s: float = 16.5  # lift off at this ground speed (measured)
     land_sink_m_s: float = 1.0  # LAND: the flare's descent rate (measured)
-    ground_brake_m_s2: float = 2.5  # deceleration on the ground (measured roll-out)
+    ground_brake_m_s2: float = 3.0  # deceleration on the ground (measured roll-out)
     # energy (see the module docstring)
     mass_kg: float = 5.0
     wing_area_m2: float = 0.5

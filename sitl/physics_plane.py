@@ -178,7 +178,7 @@ def _air(p: PlaneParams, s: State, t: Target, dt_s: float) -> State:
             omega_cmd = p.course_gain_1_s * wrap_pi(course - s.heading_rad)
         vz_goal = t.vu_m_s
     elif isinstance(t, Takeoff):  # full throttle: climb steeper and speed up faster
-        vz_goal = sqrt_controller(t.alt_m - s.alt_m, 1.0, p.takeoff_vert_accel_m_s2, dt_s)
+        vz_goal = sqrt_controller(t.alt_m - s.alt_m, 2.0, p.takeoff_vert_accel_m_s2, dt_s)
         vz_high = max(vz_high, p.takeoff_climb_m_s)
         vert_accel = max(vert_accel, p.takeoff_vert_accel_m_s2)
         speed_goal = p.takeoff_airspeed_m_s(p.airspeed_cruise_m_s)

@@ -60,7 +60,8 @@ ARDUPLANE_DEFAULTS: dict[str, tuple[float, int]] = {
     "FENCE_ENABLE": (0, INT8),
 }
 LAND_APPROACH_SPEED_FRACTION = 0.5  # TECS_LAND_ARSPD -1: halfway between min and cruise
-LAND_AIM_SHORT_M = 25.0  # measured: the glide slope reaches the ground this far short
+LAND_AIM_SHORT_M = 33.0  # measured: the glide slope reaches the ground this far short
+LANDED_DETECT_S = 5.0  # measured: from stopping until ArduPlane decides it has landed
 # measured: ArduPlane SITL achieves this fraction of the lateral acceleration its L1 loiter asks
 # for, so its PD term holds the plane outside the circle (see l1_loiter_radius_m)
 L1_ACCEL_FRACTION = 0.72
@@ -208,7 +209,8 @@ class PlaneBehaviour(Behaviour):
     def _rtl_target(self, v: SimVehicle) -> physics.Target:
         if not self.flying:
             return physics.Idle()
-        alt = v.home_alt_m + v.params["RTL_ALTITUDE"]
+        rtl_alt = v.params["RTL_ALTITUDE"]  # metres above home; -1: the current altitude
+        alt = v.home_alt_m + rtl_alt if rtl_alt >= 0 else self.loiter_center[2]
         return self.loiter(v, v.home_x_m, v.home_y_m, alt, v.params["RTL_RADIUS"])
 
     mode_targets: ClassVar[dict[int, ModeTarget]] = {
@@ -225,11 +227,11 @@ class PlaneBehaviour(Behaviour):
             self.flying = False
             v.statustext(mav.MAV_SEVERITY_INFO, "Landed")
         if v.armed and s.on_ground and v.mode == AUTO and self.land_start is not None:
-            # ArduPlane disarms LAND_DISARMDELAY after the landing is complete (stopped)
+            # ArduPlane disarms LAND_DISARMDELAY after it has decided it landed (stopped)
             if self.stopped_s is None and s.airspeed_m_s < 1.0:
                 self.stopped_s = v.now_s
-            if (self.stopped_s is not None
-                    and v.now_s - self.stopped_s >= v.params["LAND_DISARMDELAY"]):
+            delay_s = LANDED_DETECT_S + v.params["LAND_DISARMDELAY"]
+            if self.stopped_s is not None and v.now_s - self.stopped_s >= delay_s:
                 v.statustext(mav.MAV_SEVERITY_INFO, "Auto disarmed")
                 self.disarm(v)
                 self.land_start = None
