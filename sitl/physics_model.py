@@ -89,7 +89,7 @@ class PlaneParams:
     loiter_field_gain: float = 2.0  # steepness of the loiter vector field (dimensionless)
     takeoff_accel_m_s2: float = 5.0  # ground-roll acceleration (TAKEOFF mode, full throttle)
     # the full-throttle take-off climb (measured on ArduPlane SITL's default plane)
-    takeoff_climb_m_s: float = 9.5  # its climb rate
+    takeoff_climb_m_s: float = 10.0  # its climb rate
     takeoff_speed_margin: float = 1.25  # its airspeed / cruise
     takeoff_vert_accel_m_s2: float = 5.0  # how sharply it levels off at the take-off altitude
     rotate_speed_m_s: float = 16.5  # lift off at this ground speed (measured)

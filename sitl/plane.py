@@ -113,6 +113,7 @@ class PlaneBehaviour(Behaviour):
         self.land_start: tuple[float, float, float] | None = None  # glide slope start
         self.flaring = False
         self.stopped_s: float | None = None
+        self.leg_start: tuple[float, float] = (0.0, 0.0)  # where the current item began
 
     def param_defs(self) -> dict[str, ParamDef]:
         defs = {name: ParamDef(value, ptype) for name, (value, ptype)
@@ -265,6 +266,7 @@ class PlaneBehaviour(Behaviour):
 
     def item_entered(self, v: SimVehicle, item: MissionItem) -> None:
         self.arrived_s = None
+        self.leg_start = (v.state.x_m, v.state.y_m)
         if item.command == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             self.set_mode(v, RTL)
         elif item.command == mav.MAV_CMD_NAV_LAND:
@@ -332,7 +334,15 @@ class PlaneBehaviour(Behaviour):
             else:
                 wait_s = item.params[0] * 2 * math.pi * abs(radius) / self.airspeed_m_s(v)
             return v.now_s - self.arrived_s >= wait_s
-        return distance_xy_m(v, x, y) <= max(v.params["WP_RADIUS"], 5.0)
+        if distance_xy_m(v, x, y) <= max(v.params["WP_RADIUS"], 5.0):
+            return True
+        # ArduPlane also passes a waypoint once past its finish line (the perpendicular to
+        # the leg through the waypoint), so a plane that cannot turn onto it does not circle
+        x0, y0 = self.leg_start
+        leg_x, leg_y = x - x0, y - y0
+        if math.hypot(leg_x, leg_y) < 1.0:
+            return False
+        return (v.state.x_m - x) * leg_x + (v.state.y_m - y) * leg_y > 0.0
 
     def mission_end(self, v: SimVehicle) -> None:
         v.statustext(mav.MAV_SEVERITY_INFO, "Mission complete, changing mode to RTL")
