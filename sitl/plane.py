@@ -60,7 +60,8 @@ ARDUPLANE_DEFAULTS: dict[str, tuple[float, int]] = {
     "FENCE_ENABLE": (0, INT8),
 }
 LAND_APPROACH_SPEED_FRACTION = 0.5  # TECS_LAND_ARSPD -1: halfway between min and cruise
-LAND_AIM_SHORT_M = 25.0  # measured: the glide slope reaches the ground this far short
+LAND_AIM_SHORT_M = 33.0  # measured: the glide slope reaches the ground this far short
+LANDED_DETECT_S = 5.0  # measured: from stopping until ArduPlane decides it has landed
 # measured: ArduPlane SITL achieves this fraction of the lateral acceleration its L1 loiter asks
 # for, so its PD term holds the plane outside the circle (see l1_loiter_radius_m)
 L1_ACCEL_FRACTION = 0.72
@@ -112,6 +113,7 @@ class PlaneBehaviour(Behaviour):
         self.land_start: tuple[float, float, float] | None = None  # glide slope start
         self.flaring = False
         self.stopped_s: float | None = None
+        self.leg_start: tuple[float, float] = (0.0, 0.0)  # where the current item began
 
     def param_defs(self) -> dict[str, ParamDef]:
         defs = {name: ParamDef(value, ptype) for name, (value, ptype)
@@ -208,7 +210,8 @@ class PlaneBehaviour(Behaviour):
     def _rtl_target(self, v: SimVehicle) -> physics.Target:
         if not self.flying:
             return physics.Idle()
-        alt = v.home_alt_m + v.params["RTL_ALTITUDE"]
+        rtl_alt = v.params["RTL_ALTITUDE"]  # metres above home; -1: the current altitude
+        alt = v.home_alt_m + rtl_alt if rtl_alt >= 0 else self.loiter_center[2]
         return self.loiter(v, v.home_x_m, v.home_y_m, alt, v.params["RTL_RADIUS"])
 
     mode_targets: ClassVar[dict[int, ModeTarget]] = {
@@ -225,11 +228,11 @@ class PlaneBehaviour(Behaviour):
             self.flying = False
             v.statustext(mav.MAV_SEVERITY_INFO, "Landed")
         if v.armed and s.on_ground and v.mode == AUTO and self.land_start is not None:
-            # ArduPlane disarms LAND_DISARMDELAY after the landing is complete (stopped)
+            # ArduPlane disarms LAND_DISARMDELAY after it has decided it landed (stopped)
             if self.stopped_s is None and s.airspeed_m_s < 1.0:
                 self.stopped_s = v.now_s
-            if (self.stopped_s is not None
-                    and v.now_s - self.stopped_s >= v.params["LAND_DISARMDELAY"]):
+            delay_s = LANDED_DETECT_S + v.params["LAND_DISARMDELAY"]
+            if self.stopped_s is not None and v.now_s - self.stopped_s >= delay_s:
                 v.statustext(mav.MAV_SEVERITY_INFO, "Auto disarmed")
                 self.disarm(v)
                 self.land_start = None
@@ -263,6 +266,7 @@ class PlaneBehaviour(Behaviour):
 
     def item_entered(self, v: SimVehicle, item: MissionItem) -> None:
         self.arrived_s = None
+        self.leg_start = (v.state.x_m, v.state.y_m)
         if item.command == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             self.set_mode(v, RTL)
         elif item.command == mav.MAV_CMD_NAV_LAND:
@@ -330,7 +334,15 @@ class PlaneBehaviour(Behaviour):
             else:
                 wait_s = item.params[0] * 2 * math.pi * abs(radius) / self.airspeed_m_s(v)
             return v.now_s - self.arrived_s >= wait_s
-        return distance_xy_m(v, x, y) <= max(v.params["WP_RADIUS"], 5.0)
+        if distance_xy_m(v, x, y) <= max(v.params["WP_RADIUS"], 5.0):
+            return True
+        # ArduPlane also passes a waypoint once past its finish line (the perpendicular to
+        # the leg through the waypoint), so a plane that cannot turn onto it does not circle
+        x0, y0 = self.leg_start
+        leg_x, leg_y = x - x0, y - y0
+        if math.hypot(leg_x, leg_y) < 1.0:
+            return False
+        return (v.state.x_m - x) * leg_x + (v.state.y_m - y) * leg_y > 0.0
 
     def mission_end(self, v: SimVehicle) -> None:
         v.statustext(mav.MAV_SEVERITY_INFO, "Mission complete, changing mode to RTL")
