@@ -161,8 +161,12 @@ def test_airborne_limits_hold_for_any_commands(commands: list[tuple[Target, floa
                 assert abs(new.roll_rad) <= bank_max + 1e-12
                 assert abs(new.roll_rad - state.roll_rad) <= max_roll_step
                 climb_max = p.takeoff_climb_m_s if isinstance(target, Takeoff) else p.climb_m_s
-                assert -p.sink_m_s - 1e-9 <= new.vu_m_s <= climb_max + 1e-9 or isinstance(
-                    target, Idle)
+                # within the climb limits, or (the vertical acceleration is limited) coming
+                # back toward them after a command with wider ones, e.g. TAKEOFF's full-throttle
+                # climb followed by any other command: never moving further out
+                high = max(climb_max, state.vu_m_s) if not state.on_ground else climb_max
+                low = min(-p.sink_m_s, state.vu_m_s) if not state.on_ground else -p.sink_m_s
+                assert low - 1e-9 <= new.vu_m_s <= high + 1e-9 or isinstance(target, Idle)
                 turn = abs(math.remainder(new.heading_rad - state.heading_rad, 2 * math.pi))
                 if turn > 1e-12:  # the horizontal radius of this step's arc
                     v = 0.5 * (state.airspeed_m_s + new.airspeed_m_s)
