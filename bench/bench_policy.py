@@ -129,7 +129,14 @@ def _gaps(rows: list[dict[str, Any]]) -> str:
     return "per scenario (seed/UAVs: gap): " + " ".join(cells)
 
 
-def _run_many(tasks: list[Task], workers: int, quiet: bool) -> list[dict[str, Any]]:
+def _run_many(tasks: list[Task], workers: int, quiet: bool,
+              engine: str | None = None) -> list[dict[str, Any]]:
+    if engine is not None:  # issue 13: the tree searches as tasks on Dask distributed
+        from gcs.evaluation.sweep import run_tasks
+
+        address = None if engine == "local" else engine
+        return sorted(run_tasks(_one, tasks, workers=workers, address=address),
+                      key=lambda r: (r["seed"], r["uavs"]))
     ctx = mp.get_context("fork")
     rows: list[dict[str, Any]] = []
     with ctx.Pool(workers, maxtasksperchild=8) as pool:
@@ -356,6 +363,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="how large the 16-threat search is (--seeds scenarios per team size, "
                          "a --budget-s probe search for the rate)")
     ap.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    ap.add_argument("--dask", default=None, metavar="ADDRESS",
+                    help="run the scenarios as Dask tasks: 'local' (a LocalCluster of --workers "
+                         "processes) or a scheduler address / scheduler file")
     ap.add_argument("--json", type=Path, default=None, help="write every row here")
     ap.add_argument("--table-from", type=Path, nargs="+", default=None,
                     help="print the table of saved --json rows (later files replace rows "
@@ -396,7 +406,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         n = 4 if args.quick else args.seeds
         tasks = [(args.seed + i, uavs, 16, args.budget_s) for i in range(n) for uavs in (2, 3)]
-    rows = _run_many(tasks, args.workers, args.quiet)
+    rows = _run_many(tasks, args.workers, args.quiet, args.dask)
     wall = time.monotonic() - t0
     cpu1 = os.times()
     cpu = (cpu1.children_user + cpu1.children_system) - (cpu0.children_user + cpu0.children_system)
