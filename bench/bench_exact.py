@@ -34,10 +34,13 @@ def _load() -> str:
     return "load average " + " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-def _progress(quiet: bool) -> Any:
+def _progress(quiet: bool, jsonl: Path | None = None) -> Any:
     t0 = time.monotonic()
 
     def show(done: int, total: int, row: Any) -> None:
+        if jsonl is not None:  # every row as it comes: a stopped sweep keeps what it did
+            with jsonl.open("a", encoding="utf-8") as f:
+                f.write(json.dumps(row) + "\n")
         if not quiet and (done % 50 == 0 or done == total):
             print(f"  [{done}/{total}] {time.monotonic() - t0:.0f} s", file=sys.stderr,
                   flush=True)
@@ -54,10 +57,11 @@ def _sweep(fn: Any, tasks: list[Any], args: argparse.Namespace) -> tuple[list[An
             print(f"spawned cluster: scheduler {cluster.address}, {args.workers} worker "
                   "processes", flush=True)
             t0 = time.monotonic()
-            rows = run_tasks(fn, tasks, address=cluster.address, progress=_progress(args.quiet))
+            rows = run_tasks(fn, tasks, address=cluster.address,
+                             progress=_progress(args.quiet, args.jsonl))
     else:
         rows = run_tasks(fn, tasks, workers=args.workers, address=args.address,
-                         progress=_progress(args.quiet))
+                         progress=_progress(args.quiet, args.jsonl))
     return rows, time.monotonic() - t0
 
 
@@ -169,16 +173,30 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--compare", action="store_true", help="the model against the fast path")
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--json", type=Path, default=None)
-    ap.add_argument("--table-from", type=Path, default=None, help="print a saved --json table")
+    ap.add_argument("--jsonl", type=Path, default=None,
+                    help="append every row to this file as it completes")
+    ap.add_argument("--table-from", type=Path, default=None,
+                    help="print the table of saved rows (--json, or --jsonl lines)")
     args = ap.parse_args(argv)
     if args.workers < 1 or args.seeds < 1:
         ap.error("--workers and --seeds must be at least 1")
     tables.quiet_logs()
     if args.table_from:
-        rows = json.loads(args.table_from.read_text(encoding="utf-8"))
-        print(tables.exact_table(rows))
-        print(tables.search_summary(rows))
-        print("solve s median", statistics.median(r["solve_s"] for r in rows))
+        text = args.table_from.read_text(encoding="utf-8")
+        rows = (json.loads(text) if text.lstrip().startswith("[") else
+                [json.loads(line) for line in text.splitlines() if line.strip()])
+        rows.sort(key=lambda r: (r["seed"], r["uavs"]))
+        cpu = [r["cpu_s"] for r in rows if "cpu_s" in r]
+        print(f"{len(rows)} rows from {args.table_from}; CPU per scenario: median "
+              f"{statistics.median(cpu):.3f} s, mean {statistics.fmean(cpu):.3f} s, sum "
+              f"{sum(cpu):.0f} s" if cpu else f"{len(rows)} rows from {args.table_from}")
+        parts = [("the --gaps scenarios (seeds 0..99)", [r for r in rows if r["seed"] < 100]),
+                 ("the more (seeds 100..599)", [r for r in rows if 100 <= r["seed"] < 600])]
+        for name, sub in parts:
+            if sub:
+                print(f"\n{name}: {len(sub)} scenarios")
+                print(tables.exact_table(sub))
+                print(tables.search_summary(sub))
     elif args.validate:
         _validate(args)
     elif args.throughput:

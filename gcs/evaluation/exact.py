@@ -25,11 +25,13 @@ bounds on ``A_j``:
   is), a returning one until it is back (its straight leg to the interception point is the
   earliest meeting, so nothing brings it back sooner), both capped at ``T_lb - t``;
 * ``b_j + W_j``: the threats it will inspect, after its current inspection (``b_j``; 0 when
-  free).  Each threat ``k`` costs the hover ``tau`` plus its *leave* edge (after inspecting it the
-  UAV heads for the route, at least ``offset_k`` away, or for another threat, at least the
-  nearest other threat's distance ``dmin_k``), counted only up to the arrival (the inspection
-  ends by A3's deadline ``arc_k / Vg - margin``, and the mission does not end before the
-  arrival).  Edges leave distinct threats, so nothing is counted twice.
+  free).  Each threat ``k`` costs the hover ``tau`` plus half of each edge at it: the UAV comes
+  from the route (at least ``offset_k`` away, the convoy being on the route) or from another
+  threat (at least ``dmin_k``, the nearest other threat), and leaves the same way, so each edge
+  end is worth ``h_k = min(offset_k, dmin_k / 2) / Va`` and no edge is counted twice.  The leave
+  half is counted only up to the arrival (the inspection ends by A3's deadline ``arc_k / Vg -
+  margin`` and the mission does not end before the arrival).  A UAV returning now may start its
+  next trip anywhere on its leg, so one entry half per returning UAV (the largest) is dropped.
 
 ``A_j >= max(c_j, b_j + W_j)``; summed over the team and minimised over how the open threats'
 ``W = sum_k w_k`` can be shared (fill each UAV's slack ``c_j - b_j`` first): ``sum_j A_j >= sum_j
