@@ -27,10 +27,18 @@ nav:
   - Architecture: architecture.md
   - Operating:
       - gcs serve and the API: operating.md
+      - The operator's dashboard: dashboard.md
       - Forwarding, takeover, telemetry logs: forwarding.md
       - Scenarios and gcs run: scenarios.md
+      - Fixed-wing teams (ArduPlane): fixed-wing.md
   - The planner: planner.md
+  - Simulators:
+      - The built-in simulator against ArduPilot: simulator.md
+      - The built-in plane against ArduPlane: plane-sim.md
+      - Backends side by side: backends.md
   - Measurements:
+      - Reliability: reliability.md
+      - Evaluation (exact optimum): evaluation.md
       - Load: load.md
       - Reliability (history): reliability-history.md
       - Evaluation (history): evaluation-history.md
