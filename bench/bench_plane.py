@@ -134,6 +134,7 @@ async def fly(name: str, backend: str, speedup: float, out: Path,
         "fuel_imbalance": summary["fuel_imbalance"],
         "keep_out_clearance_m": summary["min_keep_out_clearance_m"],
         "phase": summary["phase"],
+        "kept_up": bool((summary.get("control_loop") or {}).get("kept_up", True)),
     }
 
 

@@ -51,8 +51,13 @@ SHORT = {
 
 
 def _fly_builtin(name: str, tmp: Path, speedup: float) -> dict[str, Any]:
+    """One flight; flown again at 2x if the control loop did not keep up with the vehicles'
+    clock (then the run measured the machine, not the guidance: summary's ``control_loop``)."""
     path = _shortened(name, tmp, SHORT.get(name, {}))
-    return asyncio.run(fly(name, "builtin", speedup, tmp / "out", scenarios_dir=path.parent))
+    r = asyncio.run(fly(name, "builtin", speedup, tmp / "out", scenarios_dir=path.parent))
+    if not r["kept_up"] and speedup > 2.0:
+        r = asyncio.run(fly(name, "builtin", 2.0, tmp / "out-2x", scenarios_dir=path.parent))
+    return r
 
 
 @pytest.fixture(scope="module")
@@ -71,13 +76,13 @@ def _targets(r: dict[str, Any]) -> None:
     assert r["slot_err_mean_s"] <= 2.0, r
 
 
-@pytest.mark.timeout(180)
+@pytest.mark.timeout(360)
 def test_static_planes_on_the_builtin_simulator(static_builtin: dict[str, Any]) -> None:
     _targets(static_builtin)
     assert static_builtin["phase"] == "escorting"
 
 
-@pytest.mark.timeout(240)
+@pytest.mark.timeout(360)
 def test_moving_planes_on_the_builtin_simulator(moving_builtin: dict[str, Any]) -> None:
     _targets(moving_builtin)
     assert moving_builtin["phase"] == "complete"  # the convoy drove its whole route
