@@ -19,7 +19,6 @@ import itertools
 import json
 import math
 import pathlib
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -340,19 +339,10 @@ def run_isolated(backend: str, speedup: float, out: pathlib.Path,
     argv = [sys.executable, "-m", "bench.plane_dialogues", "--backend", backend, "--speedup",
             f"{speedup:g}", "--json", str(out)]
     if backend == "ardupilot":
-        argv = ["unshare", "-rn", "sh", "-c", 'ip link set lo up && exec "$0" "$@"', *argv]
+        argv = isolated_argv(argv)
     root = pathlib.Path(__file__).resolve().parents[1]
     return subprocess.run(argv, cwd=root, capture_output=True, text=True, timeout=timeout_s)
 
-
-def can_isolate() -> bool:
-    if shutil.which("unshare") is None:
-        return False
-    try:
-        done = subprocess.run(["unshare", "-rn", "true"], capture_output=True, timeout=10)
-    except (OSError, subprocess.TimeoutExpired):
-        return False
-    return done.returncode == 0
 
 
 def main(argv: list[str] | None = None) -> int:

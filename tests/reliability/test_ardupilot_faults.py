@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -28,6 +27,8 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+
+from sitl.ardupilot import can_isolate
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(240)]
 
@@ -40,20 +41,11 @@ DETECTED_WITHIN_S = LINK_TIMEOUT_S + 2 * TICK_S
 BIN = os.environ.get("ARDUPILOT_SITL_BIN")
 
 
-def _can_unshare_network() -> bool:
-    if shutil.which("unshare") is None:
-        return False
-    try:
-        done = subprocess.run(["unshare", "-rn", "true"], capture_output=True, timeout=10)
-    except (OSError, subprocess.TimeoutExpired):
-        return False
-    return done.returncode == 0
-
 
 def needs_real_sitl() -> None:
     if not BIN or not Path(BIN, "arducopter").exists():
         pytest.skip("ARDUPILOT_SITL_BIN is not set or has no arducopter (no real SITL binaries)")
-    if not _can_unshare_network():
+    if not can_isolate():
         pytest.skip("cannot create a user + network namespace here (unshare -rn failed); real "
                     "SITL binds all interfaces, so it is only run isolated")
 

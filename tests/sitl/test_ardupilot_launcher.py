@@ -6,7 +6,6 @@ import asyncio
 import json
 import os
 import pathlib
-import shutil
 import signal
 import subprocess
 import sys
@@ -309,19 +308,10 @@ REAL_SCRIPT = textwrap.dedent(
 )
 
 
-def _can_unshare_network() -> bool:
-    if shutil.which("unshare") is None:
-        return False
-    try:
-        done = subprocess.run(["unshare", "-rn", "true"], capture_output=True, timeout=10)
-    except (OSError, subprocess.TimeoutExpired):
-        return False
-    return done.returncode == 0
-
 
 @pytest.mark.skipif(not REAL_BIN, reason=f"{ardupilot.BIN_ENV} is not set (no real SITL binaries)")
 def test_real_arducopter_in_a_loopback_only_namespace(tmp_path: pathlib.Path) -> None:
-    if not _can_unshare_network():
+    if not ardupilot.can_isolate():
         pytest.skip("cannot create a user + network namespace here (unshare -rn failed); real "
                     "SITL binds all interfaces, so it is only run isolated")
     cmd = ["unshare", "-rn", "sh", "-c",

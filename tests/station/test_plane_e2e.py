@@ -11,7 +11,6 @@ from __future__ import annotations
 import asyncio
 import json
 import os
-import shutil
 import subprocess
 import sys
 import time
@@ -22,6 +21,7 @@ import pytest
 
 from bench.bench_plane import fly
 from gcs.scenario import load_scenario
+from sitl.ardupilot import can_isolate
 
 from ..api.server import running_server
 from .conftest import SCENARIOS
@@ -100,15 +100,6 @@ def test_figure12_planes_clear_one_threat_and_replan_around_the_persistent(
 
 # ---- real ArduPlane SITL ---------------------------------------------------------------------
 
-def _can_unshare_network() -> bool:
-    if shutil.which("unshare") is None:
-        return False
-    try:
-        done = subprocess.run(["unshare", "-rn", "true"], capture_output=True, timeout=10)
-    except (OSError, subprocess.TimeoutExpired):
-        return False
-    return done.returncode == 0
-
 
 REAL_SCRIPT = """
 import asyncio, json, sys
@@ -125,7 +116,7 @@ os._exit(0)  # a MAVSDK call left blocked in the hub's pool (link lost) must not
 def _fly_real(name: str, tmp: Path, speedup: float) -> dict[str, Any]:
     if not REAL_BIN:
         pytest.skip("ARDUPILOT_SITL_BIN is not set (no real ArduPlane SITL binaries)")
-    if not _can_unshare_network():
+    if not can_isolate():
         pytest.skip("cannot create a user + network namespace here (unshare -rn failed); real "
                     "SITL binds all interfaces, so it is only run isolated")
     path = _shortened(name, tmp, SHORT.get(name, {}))

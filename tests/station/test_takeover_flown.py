@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
+
+from sitl.ardupilot import can_isolate
 
 from .takeover_flown import LEFT_ALONE_S, fly
 
@@ -57,21 +58,12 @@ async def test_takeover_on_the_builtin_simulator(tmp_path: Path) -> None:
     _check(await fly("builtin", 4.0, tmp_path))
 
 
-def _can_unshare_network() -> bool:
-    if shutil.which("unshare") is None:
-        return False
-    try:
-        done = subprocess.run(["unshare", "-rn", "true"], capture_output=True, timeout=10)
-    except (OSError, subprocess.TimeoutExpired):
-        return False
-    return done.returncode == 0
-
 
 @pytest.mark.timeout(240)
 @pytest.mark.skipif(not REAL_BIN or not Path(REAL_BIN).is_dir(),
                     reason="ARDUPILOT_SITL_BIN is not set or absent (no real SITL binaries)")
 def test_takeover_on_real_arducopter_sitl(tmp_path: Path) -> None:
-    if not _can_unshare_network():
+    if not can_isolate():
         pytest.skip("cannot create a user + network namespace (unshare -rn failed); real SITL "
                     "binds all interfaces, so it is only run isolated")
     cmd = ["unshare", "-rn", "sh", "-c",
