@@ -27,7 +27,8 @@ import sys
 import tempfile
 from typing import Any
 
-from bench.plane_dialogues import can_isolate, run_isolated
+from bench.plane_dialogues import run_isolated
+from sitl.ardupilot import can_isolate
 
 BACKENDS = ("ardupilot", "builtin")
 

@@ -42,6 +42,7 @@ from bench.plane_link import (
     record,
     start_backend,
 )
+from sitl.ardupilot import isolated_argv
 
 GR = mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 

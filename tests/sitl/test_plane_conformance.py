@@ -22,8 +22,8 @@ from typing import Any
 
 import pytest
 
-from bench.plane_dialogues import can_isolate, run_isolated
-from sitl.ardupilot import BIN_ENV
+from bench.plane_dialogues import run_isolated
+from sitl.ardupilot import BIN_ENV, can_isolate
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(900)]
 SPEEDUP = {"builtin": 20.0, "ardupilot": 10.0}
