@@ -132,7 +132,7 @@ async def _pilot(station: Any, ports: list[int], backend: str, clock: Any) -> di
     formed = m.time_s
     await _until("escorting", lambda: m.time_s - formed >= FORMED_BEFORE_TAKEOVER_S, 120.0)
     victim = "uav-2"  # system id 2: its own port is the second address
-    port = ports[1] + (2 if backend == "ardupilot" else 0)  # ArduPilot: SERIAL1; built-in: any
+    port = ports[1] + 2  # SERIAL1 (SERIAL0 takes one client at a time, on both simulators)
     gcs2 = SecondStation(f"tcp:127.0.0.1:{port}", 2)
     thread = threading.Thread(target=gcs2.run, name="second-gcs", daemon=True)
     thread.start()
