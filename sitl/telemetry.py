@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
-from sitl.telemetry_extra import EXTRA_GROUPS, EXTRA_SENDERS
+from sitl.telemetry_extra import EXTRA_GROUPS, EXTRA_SENDERS, standard_pressure_hpa
 
 if TYPE_CHECKING:
     from sitl.vehicle import SimVehicle
@@ -263,8 +263,8 @@ def send_scaled_imu(v: SimVehicle) -> None:
 
 
 def send_scaled_pressure(v: SimVehicle) -> None:
-    pressure_hpa = 1013.25 * (1 - 2.25577e-5 * v.altitude_amsl_m) ** 5.25588
-    v.mav.scaled_pressure_send(v.time_boot_ms, pressure_hpa, 0.0, 2000)
+    v.mav.scaled_pressure_send(v.time_boot_ms, standard_pressure_hpa(v.altitude_amsl_m), 0.0,
+                               2000)
 
 
 SENDERS: dict[int, Callable[[SimVehicle], None]] = {

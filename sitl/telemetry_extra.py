@@ -115,9 +115,14 @@ def send_scaled_imu3(v: SimVehicle) -> None:
     v.mav.scaled_imu3_send(v.time_boot_ms, 0, 0, -1000, 0, 0, 0, 200, 0, 400)
 
 
+def standard_pressure_hpa(altitude_amsl_m: float) -> float:
+    """The ISA standard atmosphere's static pressure at an altitude (what the barometers read)."""
+    return float(1013.25 * (1.0 - 2.25577e-5 * altitude_amsl_m) ** 5.25588)
+
+
 def send_scaled_pressure2(v: SimVehicle) -> None:
-    pressure_hpa = 1013.25 * (1 - 2.25577e-5 * v.altitude_amsl_m) ** 5.25588
-    v.mav.scaled_pressure2_send(v.time_boot_ms, pressure_hpa, 0.0, 2000)
+    v.mav.scaled_pressure2_send(v.time_boot_ms, standard_pressure_hpa(v.altitude_amsl_m), 0.0,
+                                2000)
 
 
 EXTRA_SENDERS: dict[int, Callable[[SimVehicle], None]] = {
