@@ -151,9 +151,6 @@ async def _pilot(station: Any, ports: list[int], backend: str, clock: Any) -> di
         out["takeover_wall_s"] = time.monotonic() - ack_wall
         taken = next(e for e in station.events(kind=EventKind.TAKEOVER, limit=10))
         out["takeover_mission_s"] = taken.time_s - ack_mission_s
-        beats = [t for t, _ in gcs2.modes]
-        gaps = sorted(b - a for a, b in itertools.pairwise(beats))
-        out["heartbeat_period_mission_s"] = gaps[len(gaps) // 2] * clock.speedup
         sent_at_takeover = station.setpoints_sent[victim]
         out["setpoints_between_ack_and_takeover"] = sent_at_takeover - sent_before
         taken_at = m.time_s
@@ -161,6 +158,13 @@ async def _pilot(station: Any, ports: list[int], backend: str, clock: Any) -> di
         out["setpoints_while_taken_over"] = station.setpoints_sent[victim] - sent_at_takeover
         out["modes_while_taken_over"] = sorted({mode for t, mode in gcs2.modes
                                                 if t > ack_wall + 2 * wall_per_s})
+        # The second station's own link (SERIAL1) keeps ArduPilot's default 1 Hz heartbeat: the
+        # station's 4 Hz request (SET_MESSAGE_INTERVAL) is per channel and must not touch it.
+        beats = [t for t, _ in gcs2.modes]
+        gaps = sorted(b - a for a, b in itertools.pairwise(beats))
+        out["second_station_heartbeats"] = len(beats)
+        out["second_station_heartbeat_period_mission_s"] = (
+            gaps[len(gaps) // 2] * clock.speedup if gaps else None)
         out["fleet_role_while_taken_over"] = m.uavs[victim].role.value
         tel = m.uavs[victim].tel
         out["at_release"] = {"alt_m": tel.position.z_m, "in_air": tel.in_air, "mode": tel.mode}

@@ -31,7 +31,10 @@ def _check(r: dict[str, Any]) -> None:
     victim = r["victim"]
     assert r["ack_result"] == 0  # the vehicle accepted the second station's mode change
     assert r["takeover_mission_s"] <= 1.0, r  # noticed within a second of the mode change
-    assert r["heartbeat_period_mission_s"] < 0.5  # the station asked for 4 Hz heartbeats
+    # the second station's link keeps its own 1 Hz heartbeat (the station's 4 Hz request, which
+    # makes the one-second bound above possible, is per channel, as ArduPilot's streams are)
+    assert r["second_station_heartbeats"] >= 10, r
+    assert 0.8 <= r["second_station_heartbeat_period_mission_s"] <= 1.25, r
     assert r["setpoints_while_taken_over"] == 0  # never commanded until released
     assert r["modes_while_taken_over"] == [LOITER]  # and never switched back by the station
     assert r["fleet_role_while_taken_over"] == "taken-over"
