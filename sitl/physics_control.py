@@ -31,6 +31,18 @@ def sqrt_controller(error: float, gain_1_s: float, accel: float, dt_s: float) ->
     return speed if error >= 0.0 else -speed
 
 
+def sqrt_controller_rate(error: float, command: float, closing_state: float, gain_1_s: float,
+                         accel: float) -> float:
+    """How fast :func:`sqrt_controller`'s ``command`` for ``error`` changes while the state moves
+    at ``closing_state`` (ArduPilot adds it, over the gain, to the command as a damping bias):
+    ``-gain * rate`` in the linear region, ``-accel / |command| * rate`` beyond it."""
+    if abs(command) < 1e-9:
+        return 0.0
+    if abs(error) <= accel / (gain_1_s * gain_1_s):
+        return -gain_1_s * closing_state
+    return -accel / abs(command) * closing_state
+
+
 def approach(value: float, goal: float, max_change: float) -> float:
     """``value`` moved toward ``goal`` by at most ``max_change``."""
     delta = goal - value

@@ -12,7 +12,12 @@ from __future__ import annotations
 
 import math
 
-from sitl.physics_control import clamp, sqrt_controller, wrap_pi
+from sitl.physics_control import (
+    clamp,
+    sqrt_controller,
+    sqrt_controller_rate,
+    wrap_pi,
+)
 from sitl.physics_model import (
     GRAVITY_M_S2,
     CopterParams,
@@ -30,6 +35,9 @@ from sitl.physics_model import (
 TERMINAL_FALL_M_S = 15.0  # motors off (Idle) in the air
 FACE_TRAVEL_MIN_SPEED_M_S = 1.0  # below this the copter keeps its heading
 LOITER_ACCEL_SHARE = 0.8  # loiter speed keeps the centripetal acceleration below this share
+# Real ArduCopter 4.7 SITL flies 10.3 m/s while it catches up a position + velocity target with
+# WPNAV_SPEED = 10 m/s (bench.bench_copter_tracking, three runs): its speed limit, as flown.
+CATCH_UP_SPEED_FACTOR = 1.03
 
 
 def copter_power_w(p: CopterParams, speed_h_m_s: float, vu_m_s: float, on_ground: bool) -> float:
@@ -91,6 +99,52 @@ def _loiter_velocity(p: CopterParams, s: State, t: Loiter, dt_s: float) -> tuple
     return vx, vy
 
 
+def _accel_now(s: State) -> tuple[float, float]:
+    """The horizontal acceleration the copter's lean gives it (east, north), from its attitude
+    (the inverse of the attitude this module derives from the acceleration)."""
+    if s.on_ground:
+        return 0.0, 0.0
+    fwd, right = -GRAVITY_M_S2 * math.tan(s.pitch_rad), GRAVITY_M_S2 * math.tan(s.roll_rad)
+    ch, sh = math.cos(s.heading_rad), math.sin(s.heading_rad)
+    return ch * fwd + sh * right, sh * fwd - ch * right
+
+
+def _shaped_accel(p: CopterParams, s: State, t: PosVelTarget, dt_s: float
+                  ) -> tuple[float, float]:
+    """Horizontal acceleration toward a position + velocity target, shaped as ArduCopter's
+    position controller shapes it: a square-root correction of the position error (with the
+    damping bias of its rate) on top of the velocity feed-forward, the total speed limited, an
+    acceleration demand from the velocity error, both at gain jerk / accel, limited to the
+    acceleration limit, and its change jerk-limited.  Fitted to real ArduCopter 4.7 SITL by
+    bench.bench_copter_tracking (the same setpoints replayed: a circle, a dash, a corner)."""
+    accel_max = p.max_accel_m_s2
+    gain = p.jerk_xy_m_s3 / accel_max
+    speed_max = p.max_speed_m_s * CATCH_UP_SPEED_FACTOR
+    ex, ey = t.x_m - s.x_m, t.y_m - s.y_m
+    err = math.hypot(ex, ey)
+    ve_t, vn_t = t.ve_m_s, t.vn_m_s
+    if err > 1e-9:
+        closing = ((s.ve_m_s - t.ve_m_s) * ex + (s.vn_m_s - t.vn_m_s) * ey) / err
+        corr = sqrt_controller(err, gain, accel_max, dt_s)
+        corr += sqrt_controller_rate(err, corr, closing, gain, accel_max) / gain
+        corr = clamp(corr, -speed_max, speed_max)
+        ve_t, vn_t = ve_t + ex * corr / err, vn_t + ey * corr / err
+    speed_t = math.hypot(ve_t, vn_t)
+    if speed_t > speed_max:
+        ve_t, vn_t = ve_t * speed_max / speed_t, vn_t * speed_max / speed_t
+    ae_d, an_d = gain * (ve_t - s.ve_m_s), gain * (vn_t - s.vn_m_s)
+    demand = math.hypot(ae_d, an_d)
+    if demand > accel_max:
+        ae_d, an_d = ae_d * accel_max / demand, an_d * accel_max / demand
+    ae, an = _accel_now(s)
+    de, dn = ae_d - ae, an_d - an
+    change = math.hypot(de, dn)
+    max_change = p.jerk_xy_m_s3 * dt_s
+    if change > max_change:
+        de, dn = de * max_change / change, dn * max_change / change
+    return ae + de, an + dn
+
+
 def step_copter(p: CopterParams, s: State, t: Target, dt_s: float) -> State:
     """One step of length dt_s (the caller keeps dt_s <= 0.1 s)."""
     yaw_goal: float | None = None
@@ -99,6 +153,7 @@ def step_copter(p: CopterParams, s: State, t: Target, dt_s: float) -> State:
     vz_low, vz_high = -p.descent_m_s, p.climb_m_s
     vx_d = vy_d = vz_d = 0.0
     coupled = False
+    shaped: tuple[float, float] | None = None  # a horizontal acceleration already shaped
     if isinstance(t, Idle):
         if s.on_ground and s.alt_m <= 0.0:
             return State(s.x_m, s.y_m, s.alt_m, 0.0, 0.0, 0.0, s.heading_rad, 0.0, 0.0, 0.0,
@@ -113,8 +168,7 @@ def step_copter(p: CopterParams, s: State, t: Target, dt_s: float) -> State:
         yaw_goal = t.yaw_rad
         coupled = True
     elif isinstance(t, PosVelTarget):
-        cx, cy = _to_point(p, t.x_m - s.x_m, t.y_m - s.y_m, p.max_speed_m_s, dt_s)
-        vx_d, vy_d = t.ve_m_s + cx, t.vn_m_s + cy
+        shaped = _shaped_accel(p, s, t, dt_s)
         vz_d = t.vu_m_s + sqrt_controller(t.alt_m - s.alt_m, p.pos_z_gain_1_s, accel_z, dt_s)
         yaw_goal = t.yaw_rad
     elif isinstance(t, VelocityTarget):
@@ -144,6 +198,8 @@ def step_copter(p: CopterParams, s: State, t: Target, dt_s: float) -> State:
         alt, vz, on_ground = 0.0, max(vz, 0.0), vz <= 0.0
     if on_ground:
         vx = vy = 0.0
+    elif shaped is not None:
+        vx, vy = s.ve_m_s + shaped[0] * dt_s, s.vn_m_s + shaped[1] * dt_s
     else:
         vx, vy = s.ve_m_s + dvx * scale_h, s.vn_m_s + dvy * scale_h
     x = s.x_m + 0.5 * (s.ve_m_s + vx) * dt_s

@@ -54,6 +54,10 @@ class CopterParams:
     land_alt_low_m: float = 10.0  # LAND_ALT_LOW 1000 cm: above it LAND descends at descent_m_s
     pos_gain_1_s: float = 1.0  # PSC_POSXY_P
     pos_z_gain_1_s: float = 1.0  # PSC_POSZ_P
+    # How fast the horizontal acceleration (the lean) may change while it tracks a position +
+    # velocity target: fitted to real ArduCopter 4.7 SITL by bench.bench_copter_tracking (it
+    # also sets the shaping's gains, jerk / accel, as ArduPilot's position controller does).
+    jerk_xy_m_s3: float = 3.0
     # energy (see the module docstring)
     mass_kg: float = 1.5
     base_power_w: float = 5.0  # avionics, always on

@@ -23,6 +23,7 @@ from sitl.physics import (
     parked_state,
     step,
 )
+from sitl.physics_copter import CATCH_UP_SPEED_FACTOR
 
 PARAMS = CopterParams()
 
@@ -133,16 +134,26 @@ def test_posvel_tracks_a_point_moving_on_a_circle_at_5_m_s(dt_s: float) -> None:
                             -speed_m_s * math.sin(a), speed_m_s * math.cos(a), 0.0)
 
     state = hovering(x_m=-10.0, y_m=15.0, alt_m=25.0)
-    errors = []
+    errors, radial = [], []
     for i in range(round(80.0 / dt_s)):
         t_s = i * dt_s
         state = step(PARAMS, state, reference(t_s), dt_s)
         ref = reference(t_s + dt_s)
         errors.append(math.dist((state.x_m, state.y_m, state.alt_m),
                                 (ref.x_m, ref.y_m, ref.alt_m)))
+        radial.append(math.hypot(state.x_m, state.y_m) - radius_m)
     settled = errors[round(30.0 / dt_s):]
-    # the feed-forward carries it; what is left is a fraction of the sample-and-hold lag v dt
-    assert max(settled) < 0.01 + 0.25 * speed_m_s * dt_s
+    # The feed-forward carries it; the position controller has no acceleration feed-forward,
+    # so it settles a constant distance from the point, outside the circle, as ArduCopter does
+    # (bench.bench_copter_tracking).  In the linear region, in the frame turning with the point:
+    # (k^2 - w^2) e + k w J e = a_ref  (k = jerk / accel, J a quarter turn), so
+    # |e| = (v^2 / R) / sqrt((k^2 - w^2)^2 + (k w)^2).
+    k = PARAMS.jerk_xy_m_s3 / PARAMS.max_accel_m_s2
+    expected_m = (speed_m_s**2 / radius_m) / math.hypot(k * k - omega * omega, k * omega)
+    slack_m = 0.01 + 0.25 * speed_m_s * dt_s  # a fraction of the sample-and-hold lag v dt
+    assert max(settled) < expected_m + slack_m
+    assert min(settled) > expected_m - slack_m
+    assert min(radial[round(30.0 / dt_s):]) > 0.0  # outside the circle
 
 
 @pytest.mark.parametrize("clockwise", [True, False])
@@ -179,7 +190,9 @@ def test_speed_accel_climb_and_descent_limits_hold_for_any_commands(
     for target, duration_s in commands:
         for _ in range(max(1, round(duration_s / dt_s))):
             new = step(p, state, target, dt_s)
-            assert new.ground_speed_m_s <= p.max_speed_m_s + tol
+            # WPNAV_SPEED, or the little more ArduCopter flies catching up a position +
+            # velocity target (and may still carry into the next command)
+            assert new.ground_speed_m_s <= p.max_speed_m_s * CATCH_UP_SPEED_FACTOR + tol
             assert -p.descent_m_s - tol <= new.vu_m_s <= p.climb_m_s + tol
             if new.on_ground and not state.on_ground:  # touch-down: the ground stops it
                 assert new.ve_m_s == new.vn_m_s == new.vu_m_s == new.alt_m == 0.0
