@@ -215,10 +215,15 @@ class ProtectionPublic(BaseModel):
         "convoy covered; None before a team escorted")
 
 
+REPLANS_DOC = ("route re-plans so far, whatever caused them (operator route edits, persistent "
+               "threats, threats not inspected in time): the number of 'route re-planned' "
+               "events (kind replan, data.replan_count) in the log")
+
+
 class SnapshotPublic(BaseModel):
     time_s: float
     phase: MissionPhase
-    replans: int
+    replans: int = Field(description=REPLANS_DOC)
     mission_id: str | None = Field(
         default=None, description="this station run's id: a new one after a restart")
     detection_range_m: float | None = Field(default=None, description="D ahead of the convoy")
@@ -232,7 +237,7 @@ class SnapshotPublic(BaseModel):
 class MissionPublic(BaseModel):
     time_s: float
     phase: MissionPhase
-    replans: int
+    replans: int = Field(description=REPLANS_DOC)
     origin: GeoPointPublic
     geofence: PolygonGeometry
     geofence_min_alt_m: float

@@ -167,7 +167,13 @@ class Dispatcher:
             m._replan(reason="threats not inspected in time")
 
     def replan(self, m: Mission, reason: str) -> bool:
-        """Re-plan the convoy's route around all keep-out circles; True if it changed."""
+        """Re-plan the convoy's route around all keep-out circles; True if a new route was set.
+
+        Every re-plan that sets a route is counted in ``m.replans`` (whatever caused it: an
+        operator's route edit, a persistent threat, threats not inspected in time) and its
+        ``route re-planned`` event carries that count as ``replan_count``: the number the
+        dashboard shows is the number of those events in the log.  A failed re-plan (the convoy
+        holds) is not counted, nor are the stages of one (the hold for its upload, confirmed)."""
         cfg = self.config
         keep = [t for t in m.threats.values() if t.state in _KEEP_OUT_STATES]
         base = self._base_route(m)
@@ -202,14 +208,15 @@ class Dispatcher:
         for t in keep:
             if t.state == ThreatState.PERSISTENT:
                 m._set_threat(t, state=ThreatState.AVOIDED_BY_REPLAN)
+        m.replans += 1
         m.emit(EventKind.REPLAN,
                f"route re-planned ({reason}): {len(new)} waypoints, "
-               f"{detour.added_length_m:+.0f} m",
-               ok=True, reason=reason, route=[[p.x_m, p.y_m] for p in new],
+               f"{detour.added_length_m:+.0f} m (re-plan {m.replans})",
+               ok=True, reason=reason, replan_count=m.replans, route=[[p.x_m, p.y_m] for p in new],
                added_length_m=detour.added_length_m,
                keep_out=[[c[0], c[1], t.keep_out_radius_m] for c, t in zip(centres, keep,
                                                                            strict=True)])
-        return bool(detour.leave_arc_m)
+        return True
 
     def _base_route(self, m: Mission) -> list[EnuPoint]:
         original = m.convoy.original_route

@@ -337,9 +337,8 @@ class Mission:
         self._set_role(uav, UavRole.RETURNING_TO_LAUNCH, why)
         self.command(ReturnToLaunch(uav.uav_id))
 
-    def _replan(self, reason: str, count: bool = True) -> None:
-        if self.dispatcher.replan(self, reason) and count:
-            self.replans += 1
+    def _replan(self, reason: str) -> None:
+        self.dispatcher.replan(self, reason)  # counts it in self.replans when a route is set
         self._upload_route()
         self._save_meta()
 

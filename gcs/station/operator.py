@@ -110,7 +110,7 @@ def edit_route(
     new_route = m.convoy.set_operator_route(tuple(route), m.time_s)
     m.emit(EventKind.ROUTE_EDITED, f"route edited ({op}); {len(route)} waypoints",
               op=op, index=index, route=[[p.x_m, p.y_m] for p in route])
-    m._replan(reason=f"operator route edit ({op})", count=False)
+    m._replan(reason=f"operator route edit ({op})")
     m._save_meta()
     return new_route
 

@@ -58,8 +58,8 @@ def check_fuel(m: Mission) -> None:
         if uav.role in (*_NOT_FLYING, UavRole.LOST, UavRole.TAKEN_OVER) or uav.fuel_used_kg < limit:
             continue
         m.emit(EventKind.FUEL_RESERVE,
-               f"{uav.uav_id} reached its fuel reserve ({uav.fuel_used_kg:.3f} of "
-               f"{cfg.fuel_capacity_kg:.3f} kg used) and returns to launch",
+               f"{uav.uav_id} reached its fuel reserve ({uav.fuel_used_kg * 1000:.3g} of "
+               f"{cfg.fuel_capacity_kg * 1000:.3g} g used) and returns to launch",
                uav_id=uav.uav_id, fuel_used_kg=uav.fuel_used_kg)
         m._send_home(uav, "fuel reserve")
 

@@ -313,4 +313,4 @@ class MissionSnapshot:
     protection: ProtectionStatus
     last_decision: Decision | None
     geofence: Geofence
-    replans: int
+    replans: int  # route re-plans, whatever caused them: the log's "route re-planned" events

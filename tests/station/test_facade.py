@@ -72,7 +72,14 @@ async def test_route_edits_and_verdicts(station) -> None:  # type: ignore[no-unt
     t = await station.report_inspection(t.threat_id, persistent=True)
     assert t.state == ThreatState.AVOIDED_BY_REPLAN and t.persistent
     snap = station.snapshot()
-    assert snap.replans == 1
+    # every re-plan is counted, whatever caused it: four route edits and the persistent threat
+    replanned = [e for e in station.events(EventKind.REPLAN) if "replan_count" in e.data]
+    assert snap.replans == 5 == len(replanned)
+    assert [e.data["replan_count"] for e in replanned] == [1, 2, 3, 4, 5]
+    assert [e.data["reason"] for e in replanned] == [
+        "operator route edit (append)", "operator route edit (insert)",
+        "operator route edit (replace)", "operator route edit (remove)",
+        f"persistent threat {t.threat_id}"]
     assert all(p.distance_xy_m(t.position) >= t.keep_out_radius_m - 1e-6
                for p in snap.convoy.route)
     t2 = await station.report_threat(EnuPoint(100, 30))
