@@ -128,7 +128,8 @@ def send_setpoints(m: Mission) -> None:
         speed = math.hypot(vx, vy)
         lead_s = speed / (2.0 * BRAKE_ACCEL_M_S2)  # where it would stop if it braked now
         stop = EnuPoint(sp.position.x_m + vx * lead_s, sp.position.y_m + vy * lead_s)
-        if not fence.contains(stop) and fence.contains(sp.position):
+        braking = not fence.contains(stop) and fence.contains(sp.position)
+        if braking:
             # brake now so the vehicle itself stays inside, not just its setpoint
             clamped = fence.clamp(EnuPoint(uav.tel.position.x_m, uav.tel.position.y_m,
                                            sp.position.z_m))
@@ -137,8 +138,11 @@ def send_setpoints(m: Mission) -> None:
             if m.time_s - last >= CLAMP_WARN_EVERY_S:
                 m._clamp_warned[uav.uav_id] = m.time_s
                 m.emit(EventKind.GEOFENCE_CLAMPED,
+                       f"{uav.uav_id} would have overshot the geofence at its speed: it was "
+                       "stopped inside" if braking else
                        f"{uav.uav_id}'s setpoint was outside the geofence and was pulled inside",
-                       uav_id=uav.uav_id, x_m=sp.position.x_m, y_m=sp.position.y_m)
+                       uav_id=uav.uav_id, x_m=sp.position.x_m, y_m=sp.position.y_m,
+                       braking=braking)
             sp = PositionVelocitySetpoint(clamped, (0.0, 0.0, 0.0), sp.heading_rad)
         m.command(Follow(uav.uav_id, sp))
 

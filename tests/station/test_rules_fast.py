@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from gcs.geo import EnuPoint
 from gcs.station.scenario_run import build_fast_station, start_escort
 from gcs.station.state import EventKind, UavRole
 
@@ -44,7 +45,15 @@ async def test_setpoints_outside_the_geofence_are_pulled_in(tmp_path: Path) -> N
         "vertices = [[-200.0, -200.0], [40.0, -200.0], [40.0, 200.0], [-200.0, 200.0]]",
         "duration_s = 150.0": "duration_s = 80.0"})
     run = await _run(s, tmp_path)
-    assert run.station.events(EventKind.GEOFENCE_CLAMPED)
+    clamps = run.station.events(EventKind.GEOFENCE_CLAMPED)
+    assert clamps
+    fence = run.station.geofence
+    for e in clamps:  # the message says which of the two it was, and the data agrees
+        outside = not fence.contains(EnuPoint(e.data["x_m"], e.data["y_m"]))
+        assert e.data["braking"] is not outside
+        assert e.message == (f"{e.data['uav_id']}'s setpoint was outside the geofence and was "
+                             "pulled inside" if outside else f"{e.data['uav_id']} would have "
+                             "overshot the geofence at its speed: it was stopped inside")
     xs = [row[2] for row in run.recorder.rows if row[7]]
     assert max(xs) <= 40.0 + 1.5  # the copter brakes onto the fence (overshoot < 1.5 m)
 
