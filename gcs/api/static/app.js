@@ -176,13 +176,22 @@ async function resetForNewMission(newId) {
 }
 
 // The recent history, then the events the stream brought meanwhile (in seq order, once each).
+// A busy station sheds reads (503, Retry-After: 1 s): the history is asked for again, for up to
+// HISTORY_RETRIES s (the stream's events wait meanwhile), not dropped at the first refusal.
+const HISTORY_RETRIES = 15;
 async function loadEvents() {
   const since = Math.max(0, state.mission.time_s - 600);
   state.loadingEvents = true;
   let evs = [];
-  try {
-    evs = await api("GET", `/api/events?since_s=${since}&limit=1000`, undefined, { quiet: true });
-  } catch (err) { /* the stream brings the next ones */ }
+  for (let attempt = 0; attempt <= HISTORY_RETRIES; attempt++) {
+    try {
+      evs = await api("GET", `/api/events?since_s=${since}&limit=1000`, undefined, { quiet: true });
+      break;
+    } catch (err) {
+      if (err.status !== 503) break;  // no answer, or refused: the stream brings the next ones
+      await new Promise((r) => setTimeout(r, 1000));
+    }
+  }
   state.loadingEvents = false;
   const all = [...evs.slice(-100), ...state.heldEvents].sort((a, b) => a.seq - b.seq);
   state.heldEvents = [];
