@@ -211,3 +211,36 @@ def test_geofence_and_fuel_reserve_alerts_stay_until_acknowledged(
     alert(pg, f"geofence:{uav}").locator("button.ack").click()
     assert alert(pg, f"geofence:{uav}").count() == 0
     assert not problems, problems
+
+
+def test_a_shed_history_read_is_asked_again(
+        station: Server, page: tuple[Any, list[str]]) -> None:
+    """The page's one read of its event history, refused twice with the shedder's 503 +
+    Retry-After (a fault switch on the browser's network), is asked again: the history from
+    ``seq`` 1 is on the page, none dropped (before, it was read once and lost)."""
+    srv, (pg, problems) = station, page
+    refused: list[str] = []
+
+    def shed_twice(route: Any) -> None:
+        if len(refused) < 2:
+            refused.append(route.request.url)
+            route.fulfill(status=503, headers={"Retry-After": "1"},
+                          content_type="application/problem+json",
+                          body='{"status": 503, "title": "Service Unavailable", '
+                               '"detail": "the station is busy (test); retry after 1 s"}')
+        else:
+            route.continue_()
+
+    logged = {e["seq"] for e in get(srv, "/api/events?limit=1000")}
+    assert 0 < len(logged) < 100  # all of it fits the page's log (it shows the last 100)
+    pg.route("**/api/events?*", shed_twice)
+    pg.reload()
+    pg.wait_for_function("() => Boolean(window.gcsState && window.gcsState.started && "
+                         "!window.gcsState.loadingEvents && window.gcsState.events.length > 0)",
+                         timeout=20_000)
+    pg.unroute("**/api/events?*")
+    assert len(refused) == 2, refused
+    seqs = pg.evaluate("window.gcsState.events.map((e) => e.seq)")
+    assert min(seqs) == 1 and seqs == sorted(set(seqs)) and logged <= set(seqs), seqs
+    assert not pg.locator("#errors .error", has_text="503").count()  # retried quietly
+    assert not problems, problems
