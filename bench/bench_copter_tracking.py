@@ -49,6 +49,7 @@ CIRCLE_R_M, CIRCLE_V_M_S, CIRCLE_S = 30.0, 6.0, 60.0
 DASH_V_M_S, DASH_M = 9.0, 180.0
 TURN_LEG_M = 120.0
 TYPE_MASK_POS_VEL = 0b1001_1100_0000  # position, velocity, yaw (no accel, no yaw rate): MAVSDK's
+TYPE_MASK_POS_VEL_ACCEL = 0b1000_0000_0000  # the same with the acceleration feed-forward
 GUIDED = 4
 
 
@@ -113,15 +114,17 @@ def _probe(speedup: float, trace_path: Path | None) -> dict[str, float]:
             wait("climb", lambda: state["pos"][2] > ALT_M - 1.0, budget)
     x0, y0 = state["pos"][0], state["pos"][1]
 
-    sent: list[tuple[float, float, float, float, float, float]] = []
+    sent: list[tuple[float, ...]] = []
     starts: list[float] = []
 
-    def send(px: float, py: float, vx: float, vy: float) -> None:
+    def send(px: float, py: float, vx: float, vy: float, ax: float = 0.0, ay: float = 0.0
+             ) -> None:
         yaw = math.atan2(vx, vy) if math.hypot(vx, vy) > 0.5 else 0.0  # NED yaw from ENU vel
-        sent.append((state["t"], px, py, vx, vy, yaw))
+        sent.append((state["t"], px, py, vx, vy, yaw, ax, ay))
+        mask = TYPE_MASK_POS_VEL_ACCEL if (ax or ay) else TYPE_MASK_POS_VEL
         mav.set_position_target_local_ned_send(
-            0, sysid, 1, mavutil.mavlink.MAV_FRAME_LOCAL_NED, TYPE_MASK_POS_VEL,
-            py, px, -ALT_M, vy, vx, 0.0, 0.0, 0.0, 0.0, yaw, 0.0)
+            0, sysid, 1, mavutil.mavlink.MAV_FRAME_LOCAL_NED, mask,
+            py, px, -ALT_M, vy, vx, 0.0, ay, ax, 0.0, yaw, 0.0)
 
     def fly(setpoint: Any, duration_s: float) -> list[tuple[float, tuple[float, float],
                                                              tuple[float, float]]]:
@@ -137,10 +140,10 @@ def _probe(speedup: float, trace_path: Path | None) -> dict[str, float]:
                 raise TimeoutError("a manoeuvre took too long in wall time")
             pump()
             t = state["t"] - t0
-            (px, py), (vx, vy) = setpoint(t)
+            (px, py), (vx, vy), *accel = setpoint(t)
             samples.append((t, (state["pos"][0], state["pos"][1]), (px, py)))
             if state["t"] >= next_send:
-                send(px, py, vx, vy)
+                send(px, py, vx, vy, *(accel[0] if accel else ()))
                 next_send += 1.0 / RATE_HZ
             if time.monotonic() - last_hb > 0.5:
                 mav.heartbeat_send(6, 8, 0, 0, 0)
@@ -203,6 +206,21 @@ def _probe(speedup: float, trace_path: Path | None) -> dict[str, float]:
     trace["turn"] = s
     after = [math.hypot(p[0] - q[0], p[1] - q[1]) for t, p, q in s if leg_s < t < leg_s + 8.0]
     out["turn_max_m"] = max(after)
+    # the circle again, its centripetal acceleration fed forward (as the station now sends it)
+    ex, ey = state["pos"][0], state["pos"][1]
+    trace["hover3"] = fly(lambda t: ((ex, ey), (0.0, 0.0)), 12.0)
+    cx, cy = ex, ey + CIRCLE_R_M
+    a_m_s2 = CIRCLE_V_M_S * w
+
+    def circle_ff(t: float) -> tuple[tuple[float, float], ...]:
+        (px, py), v = circle(t)
+        return (px, py), v, (-(px - cx) / CIRCLE_R_M * a_m_s2, -(py - cy) / CIRCLE_R_M * a_m_s2)
+
+    s = fly(circle_ff, CIRCLE_S)
+    trace["circle_ff"] = s
+    radial = [math.hypot(p[0] - cx, p[1] - cy) - CIRCLE_R_M for t, p, _ in s if t > 20.0]
+    out["circle_ff_radial_mean_m"] = statistics.fmean(radial)
+    out["circle_ff_radial_max_m"] = max(abs(r) for r in radial)
     conn.close()
     trace["sent"], trace["starts"] = sent, starts
     if trace_path is not None:
@@ -210,7 +228,7 @@ def _probe(speedup: float, trace_path: Path | None) -> dict[str, float]:
     return out
 
 
-PHASES = ("hover0", "circle", "hover1", "dash", "hover2", "turn")
+PHASES = ("hover0", "circle", "hover1", "dash", "hover2", "turn", "hover3", "circle_ff")
 
 
 def replay_rms_m(trace: dict[str, Any]) -> dict[str, float]:
@@ -225,12 +243,12 @@ def replay_rms_m(trace: dict[str, Any]) -> dict[str, float]:
     x0, y0 = trace["hover0"][0][1]
     s = State(x0, y0, ALT_M, 0.0, 0.0, 0.0, math.pi / 2, on_ground=False)
     t, k, target = starts[0], 0, None
-    end = starts[-1] + trace["turn"][-1][0]
+    end = starts[-1] + trace[PHASES[len(starts) - 1]][-1][0]
     track: list[tuple[float, float, float]] = []
     while t < end:
         while k < len(sent) and sent[k][0] <= t + 1e-9:
-            _, px, py, vx, vy, yaw = sent[k]
-            target = PosVelTarget(px, py, ALT_M, vx, vy, 0.0, math.pi / 2 - yaw)
+            _, px, py, vx, vy, yaw, *accel = sent[k]
+            target = PosVelTarget(px, py, ALT_M, vx, vy, 0.0, math.pi / 2 - yaw, *accel)
             k += 1
         if target is not None:
             s = step(params, s, target, dt_s)
@@ -238,7 +256,7 @@ def replay_rms_m(trace: dict[str, Any]) -> dict[str, float]:
         track.append((t, s.x_m, s.y_m))
     times = [x[0] for x in track]
     out = {}
-    for phase, t0 in zip(PHASES, starts, strict=True):
+    for phase, t0 in zip(PHASES, starts, strict=False):
         sq = []
         for ts, p, _ in trace[phase]:
             i = min(bisect.bisect_left(times, t0 + ts), len(track) - 1)

@@ -229,7 +229,7 @@ class CopterBehaviour(Behaviour):
         self.takeoff_alt_m = None
         if t.use_position and t.use_velocity:
             self.guided = physics.PosVelTarget(t.x_m, t.y_m, t.alt_m, t.ve_m_s, t.vn_m_s,
-                                               t.vu_m_s)
+                                               t.vu_m_s, None, t.ae_m_s2, t.an_m_s2)
             self.guided_velocity_s = v.now_s
         elif t.use_position:
             self.guided = physics.GoTo(t.x_m, t.y_m, t.alt_m, speed_m_s=self.speed_m_s)

@@ -63,6 +63,8 @@ class PositionTarget:
     vu_m_s: float
     use_position: bool
     use_velocity: bool
+    ae_m_s2: float = 0.0  # acceleration feed-forward (zero when the mask ignores it)
+    an_m_s2: float = 0.0
 
 
 CommandHandler = Callable[[Any, "SimVehicle", Command], int]

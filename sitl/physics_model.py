@@ -305,10 +305,12 @@ class PosVelTarget:
     vn_m_s: float
     vu_m_s: float
     yaw_rad: float | None = None  # copter only
+    ae_m_s2: float = 0.0  # copter only: horizontal acceleration feed-forward
+    an_m_s2: float = 0.0
 
     def __post_init__(self) -> None:
         _require_finite(self, self.x_m, self.y_m, self.alt_m, self.ve_m_s, self.vn_m_s,
-                        self.vu_m_s, self.yaw_rad or 0.0)
+                        self.vu_m_s, self.yaw_rad or 0.0, self.ae_m_s2, self.an_m_s2)
 
 
 @dataclass(frozen=True, slots=True)

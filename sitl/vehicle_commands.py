@@ -150,6 +150,8 @@ COMMON_COMMANDS: dict[int, Callable[[SimVehicle, Command], int]] = {
 
 _IGNORE_POS = 0x7
 _IGNORE_VEL = 0x38
+_IGNORE_ACCEL = 0x1C0
+_ACCEL_IS_FORCE = 0x200
 _LOCAL_FRAMES = {mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_LOCAL_OFFSET_NED,
                  mav.MAV_FRAME_BODY_NED, mav.MAV_FRAME_BODY_OFFSET_NED}
 _RELATIVE_GLOBAL = {mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
@@ -165,11 +167,13 @@ def position_target(v: SimVehicle, msg: mav.MAVLink_message) -> PositionTarget |
     use_pos, use_vel = (mask & _IGNORE_POS) != _IGNORE_POS, (mask & _IGNORE_VEL) != _IGNORE_VEL
     is_global = msg.get_type() == "SET_POSITION_TARGET_GLOBAL_INT"
     position = (msg.lat_int, msg.lon_int, msg.alt) if is_global else (msg.x, msg.y, msg.z)
-    values = (*position, msg.vx, msg.vy, msg.vz)
+    use_accel = (mask & _IGNORE_ACCEL) != _IGNORE_ACCEL and not mask & _ACCEL_IS_FORCE
+    values = (*position, msg.vx, msg.vy, msg.vz, msg.afx, msg.afy, msg.afz)
     if not all(math.isfinite(float(x)) for x in values) or not (use_pos or use_vel):
         return None
     s = v.state
     ve, vn, vu = msg.vy, msg.vx, -msg.vz
+    ae, an = (msg.afy, msg.afx) if use_accel else (0.0, 0.0)
     if is_global:
         if msg.coordinate_frame not in _GLOBAL_FRAMES:
             return None
@@ -190,10 +194,13 @@ def position_target(v: SimVehicle, msg: mav.MAVLink_message) -> PositionTarget |
             x, y = fwd * c + right * sn, fwd * sn - right * c
             fwd_v, right_v = msg.vx, msg.vy
             ve, vn = fwd_v * c + right_v * sn, fwd_v * sn - right_v * c
+            if use_accel:
+                ae, an = msg.afx * c + msg.afy * sn, msg.afx * sn - msg.afy * c
         if frame != mav.MAV_FRAME_LOCAL_NED:
             x, y, alt = x + s.x_m, y + s.y_m, alt + s.alt_m
     if (mask & 0x4) and use_pos:
         alt = s.alt_m  # altitude ignored: keep the current one
-    if abs(x) > 1e6 or abs(y) > 1e6 or abs(alt) > 1e5 or max(abs(ve), abs(vn), abs(vu)) > 1e3:
+    if abs(x) > 1e6 or abs(y) > 1e6 or abs(alt) > 1e5 or max(abs(ve), abs(vn), abs(vu),
+                                                             abs(ae), abs(an)) > 1e3:
         return None
-    return PositionTarget(x, y, alt, ve, vn, vu, use_pos, use_vel)
+    return PositionTarget(x, y, alt, ve, vn, vu, use_pos, use_vel, ae, an)

@@ -156,6 +156,31 @@ def test_posvel_tracks_a_point_moving_on_a_circle_at_5_m_s(dt_s: float) -> None:
     assert min(radial[round(30.0 / dt_s):]) > 0.0  # outside the circle
 
 
+@pytest.mark.parametrize("dt_s", [0.01, 0.02, 0.1])
+def test_posvel_with_the_centripetal_acceleration_fed_forward_flies_the_circle(
+        dt_s: float) -> None:
+    radius_m, speed_m_s = 40.0, 5.0
+    omega = speed_m_s / radius_m
+    a_m_s2 = speed_m_s**2 / radius_m
+
+    def reference(t_s: float) -> PosVelTarget:
+        a = omega * t_s
+        c, s = math.cos(a), math.sin(a)
+        return PosVelTarget(radius_m * c, radius_m * s, 30.0, -speed_m_s * s, speed_m_s * c,
+                            0.0, None, -a_m_s2 * c, -a_m_s2 * s)
+
+    state = hovering(x_m=-10.0, y_m=15.0, alt_m=25.0)
+    errors = []
+    for i in range(round(80.0 / dt_s)):
+        t_s = i * dt_s
+        state = step(PARAMS, state, reference(t_s), dt_s)
+        ref = reference(t_s + dt_s)
+        errors.append(math.dist((state.x_m, state.y_m, state.alt_m),
+                                (ref.x_m, ref.y_m, ref.alt_m)))
+    # no offset left: only a fraction of the sample-and-hold lag v dt
+    assert max(errors[round(30.0 / dt_s):]) < 0.01 + 0.25 * speed_m_s * dt_s
+
+
 @pytest.mark.parametrize("clockwise", [True, False])
 def test_loiter_circle_settles_on_the_radius(clockwise: bool) -> None:
     states = run(hovering(x_m=5.0), Loiter(0.0, 0.0, 20.0, 50.0, clockwise), 0.05, 120.0)
