@@ -1,6 +1,8 @@
 """Dispatch (Section 3): which UAV inspects the closest threat, by P1 (eq. 24) or P (eq. 27).
 
-Times, per UAV (the chapter's model: UAVs fly straight at ``Va``, ignoring turn radius):
+Times, per UAV (the chapter's model: UAVs fly straight at ``Va``, ignoring turn radius; a
+fixed-wing team, ``decide_dispatch(..., plane=PlaneTiming(...))`` with the team's headings, has
+them with its turns instead: :mod:`gcs.planner.plane_times`):
 
 * ``T_i`` (:func:`round_trip_times_s`): fly from the UAV's position to the threat, inspect it for
   ``inspection_time_s``, then intercept the convoy that kept moving along the route.
@@ -44,7 +46,10 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
+from gcs.planner import plane_times
 from gcs.planner.fuel import FuelModel
+from gcs.planner.plane_times import PlaneTiming
+from gcs.planner.reach import screen_threats
 from gcs.planner.route import (
     Route,
     ThreatAhead,
@@ -69,11 +74,13 @@ class UavRole(IntEnum):
 
 @dataclass(frozen=True, eq=False)
 class Team:
-    """The UAVs as arrays: ``positions_m`` ``(n, 2)``, ``fuel_used_kg`` and ``roles`` ``(n,)``."""
+    """The UAVs as arrays: ``positions_m`` ``(n, 2)``, ``fuel_used_kg`` and ``roles`` ``(n,)``;
+    ``headings_rad`` ``(n,)`` for planes (None: the copter model, no heading constraint)."""
 
     positions_m: FloatArray
     fuel_used_kg: FloatArray
     roles: npt.NDArray[np.int8]
+    headings_rad: FloatArray | None = None
 
     @classmethod
     def from_arrays(
@@ -81,6 +88,7 @@ class Team:
         positions_m: npt.ArrayLike,
         fuel_used_kg: npt.ArrayLike,
         roles: npt.ArrayLike,
+        headings_rad: npt.ArrayLike | None = None,
     ) -> Team:
         """Validate shapes, finiteness and non-negative fuel; ``roles`` are ``UavRole`` values."""
         pos = np.array(positions_m, dtype=np.float64).reshape(-1, 2)
@@ -88,6 +96,12 @@ class Team:
         role = np.array(roles, dtype=np.int8).reshape(-1)
         if not pos.shape[0] == fuel.shape[0] == role.shape[0]:
             raise ValueError("positions_m, fuel_used_kg and roles must describe the same UAVs.")
+        head = None
+        if headings_rad is not None:
+            head = np.array(headings_rad, dtype=np.float64).reshape(-1)
+            if head.shape[0] != pos.shape[0] or not np.all(np.isfinite(head)):
+                raise ValueError("headings_rad must be one finite heading per UAV.")
+            head.setflags(write=False)
         if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(fuel))):
             raise ValueError("UAV positions and fuel used must be finite.")
         if np.any(fuel < 0.0):
@@ -96,7 +110,7 @@ class Team:
             raise ValueError("roles must be UavRole values.")
         for arr in (pos, fuel, role):
             arr.setflags(write=False)
-        return cls(pos, fuel, role)
+        return cls(pos, fuel, role, head)
 
     @property
     def free(self) -> BoolArray:
@@ -208,35 +222,6 @@ def p_is_certified(
     return bool(round_trip_s[chosen_by_p] <= fastest * (1.0 + 1e-12))
 
 
-def _screen_threats(
-    pos: FloatArray, txy: FloatArray, deadline_s: FloatArray, va: float, inspection_s: float
-) -> tuple[BoolArray, FloatArray]:
-    """A3 for every threat: ``late`` (no UAV finishes inspecting by its deadline) and the
-    earliest finish (exact wherever the threat is not certainly in time, else ``NaN``).
-
-    A threat that the UAV nearest the team's centroid can make in time is certainly fine; only
-    the others need the exact nearest UAV, computed by brute force over the team.
-    """
-    m = txy.shape[0]
-    late = np.ones(m, dtype=bool)
-    earliest = np.full(m, np.inf)
-    if pos.shape[0] == 0:
-        return late, earliest
-    centre = pos.mean(axis=0)
-    p0 = pos[int(np.argmin(np.hypot(pos[:, 0] - centre[0], pos[:, 1] - centre[1])))]
-    certain = np.hypot(txy[:, 0] - p0[0], txy[:, 1] - p0[1]) / va + inspection_s <= deadline_s
-    late[certain] = False
-    earliest[certain] = np.nan
-    check = np.flatnonzero(~certain)
-    if check.size:
-        dist = np.hypot(
-            pos[None, :, 0] - txy[check, 0, None], pos[None, :, 1] - txy[check, 1, None]
-        )
-        earliest[check] = np.min(dist, axis=1) / va + inspection_s
-        late[check] = earliest[check] > deadline_s[check]
-    return late, earliest
-
-
 @dataclass(frozen=True)
 class UninspectableThreat:
     """A3: no free UAV finishes inspecting before ``convoy_arrival_s - safety_margin_s``."""
@@ -286,8 +271,12 @@ def decide_dispatch(
     inspection_time_s: float = 0.0,
     safety_margin_s: float = 0.0,
     corridor_half_width_m: float = math.inf,
+    plane: PlaneTiming | None = None,
 ) -> DispatchDecision:
-    """One event of the task allocation algorithm: pick the threat, then the UAV (P or P1)."""
+    """One event of the task allocation algorithm: pick the threat, then the UAV (P or P1).
+
+    With ``plane`` (and the team's headings) every time is a plane's (A3's reach as well as
+    ``T_i`` and ``S_j``: :mod:`gcs.planner.plane_times`); without it the chapter's lines."""
     if not (math.isfinite(dispatch_speed_m_s) and dispatch_speed_m_s > 0.0):
         raise ValueError("dispatch_speed_m_s (Va) must be a finite positive speed.")
     if not (math.isfinite(convoy_speed_m_s) and 0.0 < convoy_speed_m_s < dispatch_speed_m_s):
@@ -310,6 +299,11 @@ def decide_dispatch(
     free = team.free
     free_idx = np.flatnonzero(free)
     pos = team.positions_m[free_idx]
+    heads = None
+    if plane is not None:
+        if team.headings_rad is None:
+            raise ValueError("a plane's dispatch times need the team's headings_rad.")
+        heads = team.headings_rad[free_idx]
     # A3: who can finish inspecting each considered threat before the convoy gets there?
     uninspectable: list[UninspectableThreat] = []
     target: ThreatAhead | None = None
@@ -318,15 +312,30 @@ def decide_dispatch(
         txy = considered.positions_m
         arrival = considered.ahead_m / convoy_speed_m_s
         deadline = arrival - safety_margin_s
-        late, earliest = _screen_threats(pos, txy, deadline, dispatch_speed_m_s, inspection_time_s)
+        reach = None  # planes: (free UAV, threat) time until the inspection is done
+        if heads is None:
+            late, earliest = screen_threats(
+                pos, txy, deadline, dispatch_speed_m_s, inspection_time_s
+            )
+        else:
+            assert plane is not None
+            reach = plane_times.inspected_by_s(
+                pos, heads, txy, plane, dispatch_speed_m_s, inspection_time_s
+            )
+            earliest = np.min(reach, axis=0, initial=np.inf)
+            late = earliest > deadline
         for k in np.flatnonzero(~late).tolist():
-            dist = np.hypot(pos[:, 0] - txy[k, 0], pos[:, 1] - txy[k, 1])
-            ok = dist / dispatch_speed_m_s + inspection_time_s <= deadline[k]
+            if reach is None:
+                dist = np.hypot(pos[:, 0] - txy[k, 0], pos[:, 1] - txy[k, 1])
+                finish = dist / dispatch_speed_m_s + inspection_time_s
+            else:
+                finish = reach[:, k]
+            ok = finish <= deadline[k]
             if np.any(ok):
                 target, in_time = considered.threat(k), ok
                 break
             late[k] = True  # not reached: the screen uses the same arithmetic
-            earliest[k] = float(np.min(dist)) / dispatch_speed_m_s + inspection_time_s
+            earliest[k] = float(np.min(finish))
         uninspectable = [
             UninspectableThreat(considered.threat(k), float(arrival[k]), float(earliest[k]))
             for k in np.flatnonzero(late).tolist()
@@ -340,19 +349,20 @@ def decide_dispatch(
             round_trip_times_s=nan, rejoin_times_s=nan.copy(), p_costs_kg=nan.copy(),
             p1_costs_kg=nan.copy(),
         )  # fmt: skip
-    t_free = round_trip_times_s(
-        route,
-        pos,
-        (target.x_m, target.y_m),
-        convoy_arc_m,
-        convoy_speed_m_s,
-        dispatch_speed_m_s,
-        inspection_time_s,
-    )
     escorting = team.roles[free_idx] == UavRole.ESCORTING
-    s_free = rejoin_times_s(
-        route, pos, escorting, convoy_arc_m, convoy_speed_m_s, dispatch_speed_m_s
-    )
+    threat_xy = (target.x_m, target.y_m)
+    vg, va = convoy_speed_m_s, dispatch_speed_m_s
+    if heads is None:
+        t_free = round_trip_times_s(route, pos, threat_xy, convoy_arc_m, vg, va, inspection_time_s)
+        s_free = rejoin_times_s(route, pos, escorting, convoy_arc_m, vg, va)
+    else:
+        assert plane is not None
+        t_free = plane_times.round_trip_times_s(
+            route, pos, heads, threat_xy, convoy_arc_m, vg, va, plane, inspection_time_s
+        )
+        s_free = plane_times.rejoin_times_s(
+            route, pos, heads, escorting, convoy_arc_m, vg, va, plane
+        )
     f_free = team.fuel_used_kg[free_idx]
     p_free = np.where(in_time, p_costs_kg(f_free, t_free, q_a), np.inf)
     p1_free = np.where(in_time, p1_costs_kg(f_free, t_free, s_free, q_a, q_g), np.inf)

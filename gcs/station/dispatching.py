@@ -26,8 +26,10 @@ from gcs.planner import baselines
 from gcs.planner import dispatch as pd
 from gcs.planner.detour import OperatingArea, plan_detour
 from gcs.planner.route import Route
+from gcs.station import plane_guidance
 from gcs.station.config import MissionConfig
 from gcs.station.state import Decision, EventKind, ThreatState, UavCost, UavRole
+from gcs.vehicles.base import VehicleKind
 
 if TYPE_CHECKING:
     from gcs.station.mission import Mission, UavRecord
@@ -65,9 +67,13 @@ class Dispatcher:
         free = sum(r in (pd.UavRole.ESCORTING, pd.UavRole.RETURNING) for r in roles)
         if free <= cfg.min_escorts_remaining:
             return  # nobody can be spared; the next event (a UAV back) re-evaluates
+        # planes: their headings and turns enter every time (gcs.planner.plane_times)
+        plane = (plane_guidance.dispatch_timing(cfg, m.plane.limits)
+                 if cfg.uav_kind == VehicleKind.PLANE else None)
         team = pd.Team.from_arrays(
             [[u.tel.position.x_m, u.tel.position.y_m] for u in members if u.tel],
             [u.fuel_used_kg for u in members], [int(r) for r in roles],
+            None if plane is None else [u.tel.heading_rad for u in members if u.tel],
         )
         arc = min(max(m.convoy.progress_m, 0.0), route.length_m)
         dec = pd.decide_dispatch(
@@ -76,7 +82,7 @@ class Dispatcher:
             weight_kg=cfg.uav_mass_kg, altitude_m=cfg.home_alt_amsl_m + cfg.escort_altitude_m,
             detection_range_m=cfg.detection_range_m, max_threats=cfg.max_threats_ahead,
             inspection_time_s=cfg.inspection_time_s,
-            safety_margin_s=cfg.dispatch_safety_margin_s,
+            safety_margin_s=cfg.dispatch_safety_margin_s, plane=plane,
         )
         late = [waiting[u.threat.index] for u in dec.uninspectable]
         for threat in late:

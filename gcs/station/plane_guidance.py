@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING
 from gcs.geo import EnuPoint
 from gcs.planner.dubins import Turn
 from gcs.planner.moving import MovingSchedule
+from gcs.planner.plane_times import PlaneTiming
 from gcs.planner.static import StaticSchedule
 from gcs.station.state import UavRole
 from gcs.vehicles.base import FlightLimits, LoiterSetpoint, PositionVelocitySetpoint, Setpoint
@@ -51,6 +52,7 @@ ON_CIRCLE_FRAC = 0.3  # the slot is held by airspeed within this fraction of R o
 SPEED_MARGIN_M_S = 1.5  # commanded airspeeds keep this far inside the airframe's limits
 INSPECTION_LOITER_FRAC = 0.7  # the inspection circle's radius as a share of the inspection radius
 REJOIN_LOITER_FRAC = 0.6  # a returning plane circles the convoy's point at this share of r
+INSPECTION_CLOCKWISE = False  # the inspection circle is flown counter-clockwise
 RADIUS_MARGIN = 1.15  # never a circle tighter than this times R_min at its speed
 AHEAD_S = 10.0  # on top of the convoy: the point flown to is this far ahead
 RADIUS_TRIM_TIME_S = 15.0
@@ -209,6 +211,22 @@ def inspection_loiter_radius_m(config: MissionConfig, envelope: PlaneEnvelope,
                envelope.min_radius_m(speed_m_s))
 
 
+def dispatch_timing(config: MissionConfig, limits: FlightLimits | None) -> PlaneTiming:
+    """What a plane flies on a dispatch, for the planner's ``T_i`` / ``S_j``
+    (:mod:`gcs.planner.plane_times`): its tightest turn at ``Va`` (``R_min`` from its own
+    limits; 0 when it reports none), the inspection radius and loiter circle flown by
+    :func:`plane_setpoint`, and the camera radius within which it is back over the convoy."""
+    envelope = PlaneEnvelope.of(config, limits)
+    speed = envelope.clamp(config.dash_speed_m_s)
+    return PlaneTiming(
+        turn_radius_m=0.0 if limits is None else limits.min_turn_radius_m(speed),
+        inspection_radius_m=config.inspection_radius_m,
+        loiter_radius_m=inspection_loiter_radius_m(config, envelope, speed),
+        loiter_clockwise=INSPECTION_CLOCKWISE,
+        capture_radius_m=config.camera_radius_m,
+    )
+
+
 def plane_setpoint(m: Mission, uav: UavRecord, envelope: PlaneEnvelope) -> Setpoint | None:
     """One setpoint for a plane in its current role (None: nothing to fly now)."""
     from gcs.station.guidance import rejoin_point  # the copters' intercept, shared
@@ -238,7 +256,7 @@ def plane_setpoint(m: Mission, uav: UavRecord, envelope: PlaneEnvelope) -> Setpo
         speed = envelope.clamp(cfg.dash_speed_m_s)
         radius = inspection_loiter_radius_m(cfg, envelope, speed)
         p = threat.position
-        return LoiterSetpoint(EnuPoint(p.x_m, p.y_m, alt), radius, False, speed)
+        return LoiterSetpoint(EnuPoint(p.x_m, p.y_m, alt), radius, INSPECTION_CLOCKWISE, speed)
     if uav.role == UavRole.RETURNING:
         aim = rejoin_point(m, uav)
         speed = envelope.clamp(cfg.dash_speed_m_s)
