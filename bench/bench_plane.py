@@ -35,7 +35,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from gcs.commands.run import check_flyable
+from gcs.commands.run import check_flyable, run_fast
+from gcs.planner import dispatch as pd
 from gcs.scenario import load_scenario
 from gcs.station import plane_guidance
 from gcs.station.flown import run_flown
@@ -54,6 +55,8 @@ class PlaneSampler:
     slot_err_s: list[float] = field(default_factory=list)
     turn_radius_m: float = 0.0
     dispatches: list[tuple[str, float, float, float | None]] = field(default_factory=list)
+    # the chapter's straight-line T_i of the same dispatches (the baseline), by threat id
+    straight_s: dict[str, float] = field(default_factory=dict)
     _open: dict[str, tuple[str, float, float]] = field(default_factory=dict)
     _seen_decisions: int = 0
 
@@ -63,6 +66,7 @@ class PlaneSampler:
             cost = next((c for c in d.costs if c.uav_id == d.chosen_uav_id), None)
             if d.chosen_uav_id is not None and cost is not None:
                 self._open[d.chosen_uav_id] = (d.threat_id, d.time_s, cost.time_to_clear_s)
+                self.straight_s[d.threat_id] = _straight_t_i(m, d.chosen_uav_id, d.threat_id)
         self._seen_decisions = len(m.decisions)
         for uid, (tid, t0, predicted) in list(self._open.items()):
             if m.uavs[uid].role == UavRole.ESCORTING:
@@ -90,6 +94,19 @@ class PlaneSampler:
         self._open.clear()
 
 
+def _straight_t_i(m: Mission, uav_id: str, threat_id: str) -> float:
+    """The chapter's T_i (straight lines at Va) for this dispatch, from where the UAV is now."""
+    route, tel, threat = m.convoy.planner, m.uavs[uav_id].tel, m.threats[threat_id]
+    if route is None or tel is None:
+        return math.nan
+    cfg = m.config
+    arc = min(max(m.convoy.progress_m, 0.0), route.length_m)
+    t = pd.round_trip_times_s(route, [[tel.position.x_m, tel.position.y_m]],
+                              (threat.position.x_m, threat.position.y_m), arc,
+                              cfg.convoy_speed_m_s, cfg.dash_speed_m_s, cfg.inspection_time_s)
+    return float(t[0])
+
+
 @dataclass
 class EscortMethod:
     """A tick hook that sets how escorts are flown (plane_guidance.CIRCLES or LOOK_AHEAD)."""
@@ -108,14 +125,25 @@ async def fly(name: str, backend: str, speedup: float, out: Path,
     out.mkdir(parents=True, exist_ok=True)
     (out / "m.sqlite").unlink(missing_ok=True)
     sampler = PlaneSampler()
-    summary = await run_flown(scenario, out, out / "m.sqlite", check_flyable(scenario),
-                              backend=backend, speedup=speedup,
-                              extra_hooks=(EscortMethod(method), sampler))
+    escort = EscortMethod(method)
+    if backend == "fast":  # in-process planes (the built-in simulator's physics), no MAVLink
+
+        def hooks(m: Mission, now_s: float) -> None:
+            escort(m, now_s)
+            sampler(m, now_s)
+
+        summary = await run_fast(scenario, out, out / "m.sqlite", check_flyable(scenario),
+                                 hooks)
+    else:
+        summary = await run_flown(scenario, out, out / "m.sqlite", check_flyable(scenario),
+                                  backend=backend, speedup=speedup, extra_hooks=(escort, sampler))
     sampler.finish()
     big_r = scenario.fleet.turn_radius_m
     abs_err = [abs(e) for e in sampler.radius_err_m]
     slot = [abs(e) for e in sampler.slot_err_s]
     flown_ratio = [f / p for _, _, p, f in sampler.dispatches if f is not None and p > 0]
+    line_ratio = [f / sampler.straight_s[t] for t, _, _, f in sampler.dispatches
+                  if f is not None and sampler.straight_s.get(t, 0.0) > 0]
     return {
         "coverage": summary["coverage_fraction"],
         "longest_gap_s": summary["longest_gap_s"],
@@ -126,7 +154,10 @@ async def fly(name: str, backend: str, speedup: float, out: Path,
         "dispatches": len(sampler.dispatches),
         "ti_flown_over_predicted_max": max(flown_ratio) if flown_ratio else math.nan,
         "ti_flown_over_predicted_min": min(flown_ratio) if flown_ratio else math.nan,
-        "ti_pairs": [(t, round(p, 1), None if f is None else round(f, 1))
+        "ti_line_flown_over_predicted_max": max(line_ratio) if line_ratio else math.nan,
+        "ti_line_flown_over_predicted_min": min(line_ratio) if line_ratio else math.nan,
+        "ti_pairs": [(t, round(sampler.straight_s.get(t, math.nan), 1), round(p, 1),
+                      None if f is None else round(f, 1))
                      for t, _, p, f in sampler.dispatches],
         "threats_cleared": summary["threats_cleared"],
         "threats_persistent": summary["threats_persistent"],
@@ -148,6 +179,8 @@ ROWS = [
     ("dispatches", "dispatches", "{:.0f}"),
     ("ti_flown_over_predicted_min", "flown / predicted T_i, min", "{:.2f}"),
     ("ti_flown_over_predicted_max", "flown / predicted T_i, max", "{:.2f}"),
+    ("ti_line_flown_over_predicted_min", "flown / chapter's straight-line T_i, min", "{:.2f}"),
+    ("ti_line_flown_over_predicted_max", "flown / chapter's straight-line T_i, max", "{:.2f}"),
     ("threats_cleared", "threats cleared", "{:.0f}"),
     ("threats_persistent", "threats persistent", "{:.0f}"),
     ("fuel_imbalance", "fuel imbalance (max / min)", "{:.3f}"),
@@ -168,7 +201,8 @@ def _fmt(fmt: str, value: float) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenarios", nargs="*", default=list(SCENARIOS))
-    parser.add_argument("--backends", nargs="*", default=["builtin", "ardupilot"])
+    parser.add_argument("--backends", nargs="*", default=["builtin", "ardupilot"],
+                        help="builtin, ardupilot, or fast (in-process, gcs run --backend fast)")
     parser.add_argument("--runs", type=int, default=1)
     parser.add_argument("--speedup", type=float, default=5.0)
     parser.add_argument("--methods", nargs="*", default=[plane_guidance.CIRCLES],
@@ -191,8 +225,8 @@ def main(argv: list[str] | None = None) -> int:
                         args.keep / f"{name}-{backend}-{method}-{i + 1}")
                     r = asyncio.run(fly(name, backend, args.speedup, out, method))
                 results.setdefault((backend, method), []).append(r)
-                print(f"# {name} {backend} {method} run {i + 1}: T_i (threat, predicted, "
-                      f"flown) {r['ti_pairs']} phase {r['phase']}", file=sys.stderr)
+                print(f"# {name} {backend} {method} run {i + 1}: T_i (threat, straight-line, "
+                      f"predicted, flown) {r['ti_pairs']} phase {r['phase']}", file=sys.stderr)
         print(f"\n### {name} (median of {args.runs} run(s), speed-up {args.speedup:g})\n")
         print("| measure | " + " | ".join(f"{b} {meth}" for b, meth in columns)
               + " | ratio last / first |")

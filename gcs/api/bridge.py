@@ -100,7 +100,7 @@ class StationBridge:
         self._threats: tuple[int, dict[str, Threat]] = (-1, {})
         self.closed = False
         # read-only: the dashboard's fixed numbers (defaults for a mission without a config)
-        self.facts = StationFacts.of(getattr(station.mission, "config", None))
+        self.facts = StationFacts.of_mission(station.mission)
         self.coverage = CoverageWindow()  # covered or not at each tick (the last minute's share)
 
     # ---- the station thread's side --------------------------------------------------------

@@ -14,12 +14,20 @@ import math
 import threading
 import uuid
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from gcs.geo import EnuPoint
+from gcs.planner import plane_times
+from gcs.planner.plane_times import PlaneTiming
 from gcs.planner.route import Route
 from gcs.station.config import MissionConfig
 from gcs.station.state import MissionPhase, MissionSnapshot, Threat, ThreatState, UavRole, UavState
+from gcs.vehicles.base import VehicleKind
+
+if TYPE_CHECKING:
+    from gcs.station.mission import Mission
 
 COVERAGE_WINDOW_S = 60.0
 _COUNTED_PHASES = frozenset({MissionPhase.ESCORTING, MissionPhase.HOLDING})
@@ -39,14 +47,29 @@ class StationFacts:
     fuel_reserve_frac: float = 0.2
     inspection_time_s: float = 10.0
     uav_kind: str = "copter"
+    # planes: what they fly on a dispatch, now (their limits are read after take-off is asked)
+    plane_timing: Callable[[], PlaneTiming | None] | None = None
 
     @classmethod
-    def of(cls, cfg: MissionConfig | None) -> StationFacts:
+    def of(cls, cfg: MissionConfig | None,
+           plane_timing: Callable[[], PlaneTiming | None] | None = None) -> StationFacts:
         if cfg is None:
             return cls()
         return cls(detection_range_m=cfg.detection_range_m, dash_speed_m_s=cfg.dash_speed_m_s,
                    fuel_reserve_frac=cfg.fuel_reserve_frac,
-                   inspection_time_s=cfg.inspection_time_s, uav_kind=cfg.uav_kind.value)
+                   inspection_time_s=cfg.inspection_time_s, uav_kind=cfg.uav_kind.value,
+                   plane_timing=plane_timing)
+
+    @classmethod
+    def of_mission(cls, mission: Mission) -> StationFacts:
+        """From the mission's config; planes' dispatch timing read from the mission when asked
+        (their limits are read from the vehicles after the station starts)."""
+        cfg = getattr(mission, "config", None)
+        if cfg is None or cfg.uav_kind != VehicleKind.PLANE:
+            return cls.of(cfg)
+        from gcs.station.plane_guidance import dispatch_timing
+
+        return cls.of(cfg, lambda: dispatch_timing(cfg, mission.plane.limits))
 
 
 class CoverageWindow:
@@ -79,23 +102,47 @@ def _eta(distance_m: float, speed_m_s: float) -> float | None:
     return round(distance_m / speed_m_s, 1) if speed_m_s > 0 else None
 
 
-def uav_task(u: UavState, snap: MissionSnapshot, facts: StationFacts
-             ) -> tuple[str, str | None, float | None]:
+def _plane_eta(u: UavState, snap: MissionSnapshot, va: float, timing: PlaneTiming,
+               threat: Threat | None, route: Route | None) -> float | None:
+    """A plane's ETA with its turns (:mod:`gcs.planner.plane_times`): to where its inspection
+    starts, or until it is back over the convoy (the convoy driving on along ``route``)."""
+    p, h = u.position, u.heading_rad
+    if threat is not None:
+        go = plane_times.outbound([[p.x_m, p.y_m]], [h],
+                                  (threat.position.x_m, threat.position.y_m), timing)
+        return round(float(go.length_m[0]) / va, 1)
+    c = snap.convoy
+    vg = c.cruise_speed_m_s
+    if route is not None and not (c.holding or c.arrived) and 0.0 < vg < va:
+        t = plane_times.intercept_times_s(route, p.x_m, p.y_m, h, c.progress_m, vg, va,
+                                          timing.turn_radius_m, timing.capture_radius_m)
+        return round(float(t[0]), 1)
+    back = plane_times.to_disc(p.x_m, p.y_m, h, c.position.x_m, c.position.y_m,
+                               timing.capture_radius_m, timing.turn_radius_m)
+    return round(float(back.length_m) / va, 1)
+
+
+def uav_task(u: UavState, snap: MissionSnapshot, facts: StationFacts,
+             route: Route | None = None) -> tuple[str, str | None, float | None]:
     """``(task, target, eta_s)``: what the UAV does now in a few words, toward what (a threat
-    id, "convoy" or "home"), and the seconds until it gets there (at Va for dashes; the
-    inspection's time left while inspecting), or None."""
+    id, "convoy" or "home"), and the seconds until it gets there (at Va for dashes, a plane's
+    with its turns; the inspection's time left while inspecting), or None."""
     t = None
     if u.assigned_threat_id:
         t = next((x for x in snap.threats if x.threat_id == u.assigned_threat_id), None)
+    timing = facts.plane_timing() if facts.plane_timing is not None else None
+    va = facts.dash_speed_m_s
     if u.role == UavRole.DISPATCHED and t is not None:
         return (f"to threat {t.threat_id}", t.threat_id,
-                _eta(u.position.distance_xy_m(t.position), facts.dash_speed_m_s))
+                _eta(u.position.distance_xy_m(t.position), va) if timing is None or va <= 0
+                else _plane_eta(u, snap, va, timing, t, route))
     if u.role == UavRole.INSPECTING and t is not None:
         left = max(0.0, t.updated_at_s + facts.inspection_time_s - snap.time_s)
         return (f"inspecting {t.threat_id}", t.threat_id, round(left, 1))
     if u.role == UavRole.RETURNING:
         return ("back to the convoy", "convoy",
-                _eta(u.position.distance_xy_m(snap.convoy.position), facts.dash_speed_m_s))
+                _eta(u.position.distance_xy_m(snap.convoy.position), va)
+                if timing is None or va <= 0 else _plane_eta(u, snap, va, timing, None, route))
     if u.role == UavRole.ESCORTING:
         return ("escorting the convoy", "convoy", None)
     if u.role == UavRole.LAUNCHING:

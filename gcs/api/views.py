@@ -26,6 +26,7 @@ from gcs.api.mission_facts import (
     uav_task,
 )
 from gcs.geo import EnuPoint, GeoPoint, LocalFrame, heading_rad_to_compass_deg
+from gcs.planner.route import Route
 from gcs.station.state import (
     ConvoyState,
     Decision,
@@ -166,10 +167,12 @@ def event_views(events: Sequence[Event], geo: GeoView) -> list[dict[str, Any]]:
              "data": d} for e, d in zip(events, datas, strict=True)]
 
 
-def uav_extras(u: UavState, snap: MissionSnapshot, facts: StationFacts) -> dict[str, Any]:
+def uav_extras(u: UavState, snap: MissionSnapshot, facts: StationFacts,
+               route: Route | None = None) -> dict[str, Any]:
     """What the dashboard's vehicle list shows beyond :func:`uav_view`: the age of the last
-    telemetry, the fuel reserve, the current task toward what, and its ETA."""
-    task, target, eta = uav_task(u, snap, facts)
+    telemetry, the fuel reserve, the current task toward what, and its ETA (a returning
+    plane's with the convoy driving on along ``route``, when given)."""
+    task, target, eta = uav_task(u, snap, facts, route)
     seen = u.last_telemetry_s
     return {
         "armed": u.armed, "last_telemetry_s": seen,
@@ -221,11 +224,12 @@ class SnapshotView:
         slot_c = cs[i:]
         protection = protection_view(s.protection, slot_c)
         protection["covered_last_min_frac"] = self.coverage.fraction(s.time_s)
+        route = self._route.get(cv.route) if s.uavs else None
         return {
             "time_s": s.time_s, "phase": s.phase.value, "replans": s.replans,
             "mission_id": self.facts.mission_id,
             "detection_range_m": self.facts.detection_range_m,
-            "uavs": [{**uav_view(u, c), **uav_extras(u, s, self.facts)}
+            "uavs": [{**uav_view(u, c), **uav_extras(u, s, self.facts, route)}
                      for u, c in zip(s.uavs, cs[:n_u], strict=True)],
             "convoy": convoy_view(cv, convoy_c, route_c, orig_c),
             "threats": [{**threat_view(t, c), **x} for t, c, x in zip(

@@ -17,7 +17,7 @@ import signal
 import sys
 import tempfile
 import time
-from collections.abc import Coroutine
+from collections.abc import Callable, Coroutine
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -216,7 +216,7 @@ class StopOnSignal:
 
 
 async def run_fast(scenario: Scenario, out: Path, db: Path, mode: str,
-                   progress: Progress | None = None) -> dict[str, Any]:
+                   progress: Callable[[Mission, float], None] | None = None) -> dict[str, Any]:
     from gcs.report import RunResult, write_report
     from gcs.station.scenario_run import build_fast_station, start_escort
 

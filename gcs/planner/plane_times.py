@@ -5,16 +5,21 @@ plane flies at ``Va`` with turn radius ``R_a`` (its tightest turn at ``Va``) and
 where it is *heading*.  What the station flies on a dispatch (:mod:`gcs.station.plane_guidance`)
 and what is timed here, all at ``Va``:
 
-1. **outbound** (:func:`to_disc`): the shortest path from ``(x, y, heading)`` until it is within
-   ``inspection_radius_m`` of the threat (where the station's inspection starts);
-2. **inspection** (:func:`inspection_exit`): for ``inspection_time_s`` onto the inspection loiter
-   circle (centre the threat, ``loiter_radius_m``, its direction): the turn and tangent of
-   :func:`join_circle`, then round the circle; the state at the end is where the return starts;
-3. **return** (:func:`intercept_times_s`): the earliest ``t`` at which the shortest path from that
-   state reaches the disc of radius ``capture_radius_m`` (the camera radius ``r``) around the
-   convoy *at time t* (the convoy drives along its route at ``Vg``, waiting at the end): a 1-D
-   root of ``L(t) / Va - t`` (a grid, then bisection).  There it is over the convoy: the entry
-   state of Problem 2.1 (Theorem 2.1's L / R / LR / RL take it into the protection).
+1. **outbound** (:func:`outbound`): the station commands the inspection loiter circle (centre
+   the threat, ``loiter_radius_m``, its direction) from afar, and a plane's loiter controller
+   (ArduPlane's L1 capture then circle; the built-in plane's vector field) converges onto it
+   in its direction: the path is the turn at ``R_a`` and the tangent onto that circle
+   (:func:`join_circle`), up to where it is within ``inspection_radius_m`` of the threat (the
+   station's inspection starts there); where no such path exists, the shortest path to that
+   disc (:func:`to_disc`);
+2. **inspection** (:func:`inspection_exit`): ``inspection_time_s`` further along the same path
+   (then round the circle); the state at its end is where the return starts;
+3. **return** (:func:`intercept_times_s`): the earliest ``t`` at which the shortest path from
+   that state reaches the disc of radius ``capture_radius_m`` (the camera radius ``r``) around
+   the convoy *at time t* (driving along its route at ``Vg``, waiting at the end): the 1-D
+   root of ``L(t) / Va - t`` (its first sign change on a grid, refined on finer grids).  There
+   the plane is over the convoy: the entry state of Problem 2.1 (Theorem 2.1's L / R / LR /
+   RL take it into the protection).
 
 Closed forms (:func:`to_disc`): turn then straight (CS) towards the disc's centre, cut short
 where it enters the disc (the tangent of a turn circle through a point; the last leg of a
@@ -43,8 +48,9 @@ from gcs.planner.geometry_inputs import non_negative
 
 FloatArray = npt.NDArray[np.float64]
 TWO_PI = 2.0 * math.pi
-GRID_POINTS = 96  # the return's root: first sign change on this grid, then bisection
-BISECTIONS = 40
+GRID_POINTS = 96  # the return's root: first sign change on this grid, then finer grids
+REFINE_POINTS = 48
+REFINE_LEVELS = 3
 ANGLE_EPS_RAD = 1e-9
 
 
@@ -166,12 +172,17 @@ def to_disc(x_m: npt.ArrayLike, y_m: npt.ArrayLike, heading_rad: npt.ArrayLike,
     return best
 
 
-def join_circle(x_m: FloatArray, y_m: FloatArray, heading_rad: FloatArray, center_x_m: float,
-                center_y_m: float, circle_radius_m: float, clockwise: bool,
-                turn_radius_m: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+def join_circle(x_m: npt.ArrayLike, y_m: npt.ArrayLike, heading_rad: npt.ArrayLike,
+                center_x_m: npt.ArrayLike, center_y_m: npt.ArrayLike, circle_radius_m: float,
+                clockwise: bool, turn_radius_m: float
+                ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """Turn (either way, at ``turn_radius_m``), then straight along a tangent onto the circle
-    in its direction: ``(turn sign +1 left / -1 right, turn rad, straight m, point angle on
-    the circle where it joins)``; a turn of ``nan`` where no such path exists (inside it)."""
+    in its direction (arrays broadcast): ``(turn sign +1 left / -1 right, turn rad, straight
+    m, point angle on the circle where it joins)``; a turn of ``nan`` where no such path
+    exists (inside the circle)."""
+    x_m, y_m, heading_rad, center_x_m, center_y_m = np.broadcast_arrays(*(
+        np.asarray(a, dtype=np.float64) for a in (x_m, y_m, heading_rad, center_x_m,
+                                                 center_y_m)))
     lam = -1.0 if clockwise else 1.0
     best_len = np.full(x_m.shape, np.inf)
     sign = np.full(x_m.shape, np.nan)
@@ -201,9 +212,9 @@ def join_circle(x_m: FloatArray, y_m: FloatArray, heading_rad: FloatArray, cente
 
 def inspection_exit(x_m: FloatArray, y_m: FloatArray, heading_rad: FloatArray,
                     threat_xy_m: tuple[float, float], timing: PlaneTiming, speed_m_s: float,
-                    duration_s: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Where each plane is (x, y, heading) ``duration_s`` after its inspection started at the
-    given state: joining the loiter circle (:func:`join_circle`), then round it."""
+                    duration_s: float | FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Where each plane is (x, y, heading) ``duration_s`` (one or one per plane) after the
+    given state, flying onto the loiter circle (:func:`join_circle`), then round it."""
     tx, ty = threat_xy_m
     rho, ra = timing.loiter_radius_m, timing.turn_radius_m
     lam = -1.0 if timing.loiter_clockwise else 1.0
@@ -272,19 +283,69 @@ def intercept_times_s(route: rt.Route, x_m: npt.ArrayLike, y_m: npt.ArrayLike,
     rows = np.arange(x.shape[0])
     hi = grid[rows, first]
     lo = grid[rows, np.maximum(first - 1, 0)]
-    for _ in range(BISECTIONS):
-        mid = 0.5 * (lo + hi)
-        met = late(mid[:, None])[:, 0] <= 0.0
-        hi = np.where(met, mid, hi)
-        lo = np.where(met, lo, mid)
-    out: FloatArray = np.where(first == 0, 0.0, hi)
+    # refine the bracket on finer grids (one vectorised call each), then interpolate linearly
+    fine = np.linspace(0.0, 1.0, REFINE_POINTS)[None, :]
+    for _ in range(REFINE_LEVELS):
+        ts = lo[:, None] + (hi - lo)[:, None] * fine
+        vals = late(ts)
+        met = vals <= 0.0
+        k = np.where(np.any(met, axis=1), np.argmax(met, axis=1), REFINE_POINTS - 1)
+        k = np.maximum(k, 1)
+        lo, hi = ts[rows, k - 1], ts[rows, k]
+        v_lo, v_hi = vals[rows, k - 1], vals[rows, k]
+    frac = np.clip(v_lo / np.where(v_lo - v_hi > 0.0, v_lo - v_hi, np.inf), 0.0, 1.0)
+    out: FloatArray = np.where(first == 0, 0.0, lo + frac * (hi - lo))
+    return out
+
+
+def _joined_inspection_start(x: FloatArray, y: FloatArray, h: FloatArray, tx: FloatArray,
+                             ty: FloatArray, timing: PlaneTiming) -> FloatArray:
+    """Path length (m) along :func:`join_circle`'s path onto the inspection loiter circle
+    until it is within the inspection radius of the threat; ``nan`` where there is no such
+    path or it never gets that close before the circle (then :func:`to_disc` is used)."""
+    ra, rho_i = timing.turn_radius_m, timing.inspection_radius_m
+    sign, turn, straight, _at = join_circle(x, y, h, tx, ty, timing.loiter_radius_m,
+                                            timing.loiter_clockwise, ra)
+    ok = np.isfinite(turn)
+    sign, turn, straight = (np.where(ok, a, 0.0) for a in (sign, turn, straight))
+    inside0 = np.hypot(tx - x, ty - y) <= rho_i
+    c1x, c1y = x - sign * ra * np.sin(h), y + sign * ra * np.cos(h)
+    beta0 = h - sign * 0.5 * math.pi
+    if ra > 0.0:
+        phi_in = np.full(x.shape, np.inf)
+        for sg in (1.0, -1.0):
+            entry = _arc_entry(c1x, c1y, beta0, sg, ra, tx, ty, np.full(x.shape, rho_i))
+            phi_in = np.where(sign == sg, entry, phi_in)
+    else:
+        phi_in = np.where(inside0, 0.0, np.inf)
+    on_turn = phi_in <= turn
+    # on the tangent: |p1 + tau e - T| = rho_i, the first root
+    b1 = beta0 + sign * turn
+    p1x, p1y = c1x + ra * np.cos(b1), c1y + ra * np.sin(b1)
+    e = h + sign * turn
+    qx, qy = p1x - tx, p1y - ty
+    bq = np.cos(e) * qx + np.sin(e) * qy
+    cq = qx * qx + qy * qy - rho_i * rho_i
+    disc = bq * bq - cq
+    tau = -bq - np.sqrt(np.maximum(disc, 0.0))
+    on_line = (disc >= 0.0) & (tau >= 0.0) & (tau <= straight + 1e-9)
+    length = np.where(on_turn, ra * np.where(on_turn, phi_in, 0.0),
+                      np.where(on_line, ra * turn + tau, np.nan))
+    out: FloatArray = np.where(ok | inside0, np.where(inside0, 0.0, length), np.nan)
     return out
 
 
 def outbound(positions_m: npt.ArrayLike, headings_rad: npt.ArrayLike,
              threat_m: npt.ArrayLike, timing: PlaneTiming) -> PathEnd:
-    """Each plane's shortest path to where the inspection of the threat(s) starts; threats
-    ``(m, 2)`` against planes ``(n, 2)`` broadcast to ``(n, m)``."""
+    """Each plane's path until its inspection of the threat(s) starts; threats ``(m, 2)``
+    against planes ``(n, 2)`` broadcast to ``(n, m)``.
+
+    As flown: the station commands the inspection loiter circle from afar, and ArduPlane's
+    loiter (L1 capture, then the circle) and the built-in plane's both converge onto it in its
+    direction, so the path is the turn and tangent onto that circle (:func:`join_circle`) up
+    to the inspection radius; where that path does not exist (or never gets within the
+    inspection radius before the circle), the shortest path to the disc (:func:`to_disc`).
+    Only the length is the joined path's; the end state is :func:`to_disc`'s."""
     pos = np.asarray(positions_m, dtype=np.float64).reshape(-1, 2)
     head = np.asarray(headings_rad, dtype=np.float64).reshape(-1)
     if head.shape[0] != pos.shape[0]:
@@ -293,7 +354,13 @@ def outbound(positions_m: npt.ArrayLike, headings_rad: npt.ArrayLike,
     tx, ty = (t[0], t[1]) if t.shape == (2,) else (t[None, :, 0], t[None, :, 1])
     px, py, ph = (pos[:, 0], pos[:, 1], head) if t.shape == (2,) else (
         pos[:, 0:1], pos[:, 1:2], head[:, None])
-    return to_disc(px, py, ph, tx, ty, timing.inspection_radius_m, timing.turn_radius_m)
+    short = to_disc(px, py, ph, tx, ty, timing.inspection_radius_m, timing.turn_radius_m)
+    if timing.loiter_radius_m == 0.0 and timing.inspection_radius_m == 0.0:
+        return short  # to the threat's point: the straight line is the tangent
+    x, y, h, qx, qy = np.broadcast_arrays(px, py, ph, tx, ty)
+    joined = _joined_inspection_start(x, y, h, qx, qy, timing)
+    length = np.where(np.isfinite(joined), joined, short.length_m)
+    return PathEnd(length, short.x_m, short.y_m, short.heading_rad)
 
 
 def inspected_by_s(positions_m: npt.ArrayLike, headings_rad: npt.ArrayLike,
@@ -317,10 +384,17 @@ def round_trip_times_s(route: rt.Route, positions_m: npt.ArrayLike,
     insp = non_negative("inspection_time_s", inspection_time_s)
     threat = np.asarray(threat_m, dtype=np.float64).reshape(2)
     va = float(dispatch_speed_m_s)
-    go = outbound(positions_m, headings_rad, threat, timing)
-    ex, ey, eh = inspection_exit(go.x_m, go.y_m, go.heading_rad, (threat[0], threat[1]),
-                                 timing, va, insp)
+    pos = np.asarray(positions_m, dtype=np.float64).reshape(-1, 2)
+    head = np.asarray(headings_rad, dtype=np.float64).reshape(-1)
+    go = outbound(pos, head, threat, timing)
     there = go.length_m / va + insp
+    txy = (float(threat[0]), float(threat[1]))
+    joined = np.isfinite(_joined_inspection_start(pos[:, 0], pos[:, 1], head, threat[0],
+                                                  threat[1], timing))
+    # joined: where the inspection ends along the same path from here; else from the disc
+    jx, jy, jh = inspection_exit(pos[:, 0], pos[:, 1], head, txy, timing, va, there)
+    dx, dy, dh = inspection_exit(go.x_m, go.y_m, go.heading_rad, txy, timing, va, insp)
+    ex, ey, eh = (np.where(joined, a, b) for a, b in ((jx, dx), (jy, dy), (jh, dh)))
     back = intercept_times_s(route, ex, ey, eh, convoy_arc_m + convoy_speed_m_s * there,
                              convoy_speed_m_s, va, timing.turn_radius_m,
                              timing.capture_radius_m)

@@ -233,3 +233,31 @@ def test_bad_input_is_refused_in_one_sentence() -> None:
         pt.to_disc(0, 0, math.nan, 1, 1, 1.0, R)
     with pytest.raises(ValueError, match="convoy_speed_m_s"):
         pt.intercept_times_s(_route(), 0, 0, 0, 0, 25.0, 20.0, R)
+
+
+def test_outbound_is_the_joining_path_up_to_the_inspection_radius() -> None:
+    """Far from the threat the outbound path is join_circle's turn and tangent onto the
+    inspection loiter circle: after its length the plane is exactly at the inspection radius,
+    a metre earlier outside it; it is never shorter than the shortest path to that disc."""
+    timing = pt.PlaneTiming(turn_radius_m=30.0, inspection_radius_m=70.0, loiter_radius_m=50.0)
+    rng = np.random.default_rng(9)
+    pos, head = rng.uniform(-600, 600, (12, 2)), rng.uniform(-3, 3, 12)
+    keep = np.hypot(pos[:, 0], pos[:, 1]) > 200.0
+    pos, head = pos[keep], head[keep]
+    go = pt.outbound(pos, head, (0.0, 0.0), timing)
+    sign, turn, _straight, _at = pt.join_circle(pos[:, 0], pos[:, 1], head, 0.0, 0.0, 50.0,
+                                                False, 30.0)
+    shortest = pt.to_disc(pos[:, 0], pos[:, 1], head, 0.0, 0.0, 70.0, 30.0).length_m
+    for i in range(pos.shape[0]):
+        arc = 30.0 * float(turn[i])
+        for back, want in ((0.0, 70.0), (1.0, None)):
+            run = float(go.length_m[i]) - back
+            segs = [(Turn(int(sign[i])), min(run, arc)), (Turn.STRAIGHT, max(run - arc, 0.0))]
+            end = propagate_path(pos[i, 0], pos[i, 1], head[i], segs, speed_m_s=1.0,
+                                 turn_radius_m=30.0)
+            d = math.hypot(float(end.x_m), float(end.y_m))
+            if want is None:
+                assert d > 70.0
+            else:
+                assert d == pytest.approx(want, abs=1e-6)
+        assert float(go.length_m[i]) >= float(shortest[i]) - 1e-9
