@@ -22,7 +22,8 @@ a commanded circle to a few metres.
 * **dispatched**: at ``Va`` to the threat, then an inspection loiter over it (radius
   :func:`inspection_loiter_radius_m`: inside the inspection radius, never tighter than the
   plane can fly); **inspecting**: the same circle, still at ``Va``; **returning**: at ``Va``
-  to where the convoy will be (the planner's intercept), circling it inside the camera radius,
+  to where the convoy will be (the planner's intercept with the plane's turns,
+  :func:`plane_rejoin_point`), circling it inside the camera radius,
   until it is over the convoy, then back into a slot of the re-phased protection as an escort.
 
 Nothing here reads a clock or talks to a vehicle: :func:`plane_setpoint` turns the mission's
@@ -36,6 +37,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from gcs.geo import EnuPoint
+from gcs.planner import plane_times
 from gcs.planner.dubins import Turn
 from gcs.planner.moving import MovingSchedule
 from gcs.planner.plane_times import PlaneTiming
@@ -57,6 +59,7 @@ RADIUS_MARGIN = 1.15  # never a circle tighter than this times R_min at its spee
 AHEAD_S = 10.0  # on top of the convoy: the point flown to is this far ahead
 RADIUS_TRIM_TIME_S = 15.0
 RADIUS_TRIM_MAX_FRAC = 0.2
+REJOIN_REFRESH_S = 1.0  # a returning plane's aim is recomputed this often (13 ms each)
 RADIUS_RESEND_M = 1.0  # a trimmed radius is rounded to this (fewer repositions)
 
 
@@ -229,8 +232,6 @@ def dispatch_timing(config: MissionConfig, limits: FlightLimits | None) -> Plane
 
 def plane_setpoint(m: Mission, uav: UavRecord, envelope: PlaneEnvelope) -> Setpoint | None:
     """One setpoint for a plane in its current role (None: nothing to fly now)."""
-    from gcs.station.guidance import rejoin_point  # the copters' intercept, shared
-
     cfg = m.config
     tel = uav.tel
     if tel is None:
@@ -258,13 +259,38 @@ def plane_setpoint(m: Mission, uav: UavRecord, envelope: PlaneEnvelope) -> Setpo
         p = threat.position
         return LoiterSetpoint(EnuPoint(p.x_m, p.y_m, alt), radius, INSPECTION_CLOCKWISE, speed)
     if uav.role == UavRole.RETURNING:
-        aim = rejoin_point(m, uav)
+        aim = plane_rejoin_point(m, uav)
         speed = envelope.clamp(cfg.dash_speed_m_s)
         # a circle inside the camera radius, so that circling the convoy's point it is over the
         # convoy (and an escort again) at once; never tighter than it can fly at Va
         radius = max(REJOIN_LOITER_FRAC * cfg.camera_radius_m, envelope.min_radius_m(speed))
         return LoiterSetpoint(EnuPoint(aim.x_m, aim.y_m, alt), radius, False, speed)
     return None
+
+
+def plane_rejoin_point(m: Mission, uav: UavRecord) -> EnuPoint:
+    """Where a returning plane aims: the convoy's position when the plane, with its turns, is
+    first within the camera radius of it (the planner's intercept,
+    :func:`gcs.planner.plane_times.intercept_times_s`, the one its ``T_i`` and ``S_j`` count),
+    recomputed every :data:`REJOIN_REFRESH_S`; the convoy itself when it is not driving."""
+    assert uav.tel is not None
+    route = m.convoy.planner
+    if route is None or not m.convoy.driving:
+        return m.convoy.position
+    cached = m.plane.rejoin_aims.get(uav.uav_id)
+    if cached is not None and 0.0 <= m.time_s - cached[0] < REJOIN_REFRESH_S:
+        return cached[1]
+    cfg = m.config
+    timing = dispatch_timing(cfg, m.plane.limits)
+    p = uav.tel.position
+    arc = min(max(m.convoy.progress_m, 0.0), route.length_m)
+    t = plane_times.intercept_times_s(route, p.x_m, p.y_m, uav.tel.heading_rad, arc,
+                                      cfg.convoy_speed_m_s, cfg.dash_speed_m_s,
+                                      timing.turn_radius_m, timing.capture_radius_m)
+    x, y = route.convoy_position(arc, cfg.convoy_speed_m_s, float(t[0]))
+    aim = EnuPoint(float(x), float(y))
+    m.plane.rejoin_aims[uav.uav_id] = (m.time_s, aim)
+    return aim
 
 
 def _on_top(m: Mission, alt_m: float, envelope: PlaneEnvelope) -> Setpoint:
@@ -284,6 +310,7 @@ class PlaneState:
 
     limits: FlightLimits | None = None  # the fleet's tightest (gcs.station.plane_limits)
     trims: dict[str, RadiusTrim] = field(default_factory=dict)
+    rejoin_aims: dict[str, tuple[float, EnuPoint]] = field(default_factory=dict)  # (when, aim)
     escort: str = CIRCLES  # or LOOK_AHEAD (bench_plane measures both on real ArduPlane)
 
 
