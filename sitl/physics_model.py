@@ -57,7 +57,7 @@ class CopterParams:
     # How fast the horizontal acceleration (the lean) may change while it tracks a position +
     # velocity target: fitted to real ArduCopter 4.7 SITL by bench.bench_copter_tracking (it
     # also sets the shaping's gains, jerk / accel, as ArduPilot's position controller does).
-    jerk_xy_m_s3: float = 3.0
+    jerk_xy_m_s3: float = 2.5
     # energy (see the module docstring)
     mass_kg: float = 1.5
     base_power_w: float = 5.0  # avionics, always on

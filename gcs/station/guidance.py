@@ -101,8 +101,7 @@ def setpoint_for(m: Mission, uav: UavRecord) -> PositionVelocitySetpoint | None:
         ref = m.protection.reference(m, uav.uav_id)
         if ref is None:
             return None
-        return PositionVelocitySetpoint(ref[0], ref[1], ref[2],
-                                        m.protection.reference_accel(m, uav.uav_id))
+        return PositionVelocitySetpoint(ref[0], ref[1], ref[2])
     if uav.role == UavRole.DISPATCHED and threat is not None:
         return dash_setpoint(uav, threat.position, cfg.dash_speed_m_s, m.time_s)
     if uav.role == UavRole.INSPECTING and threat is not None:

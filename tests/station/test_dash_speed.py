@@ -29,13 +29,15 @@ async def _mean_dash_speed(lag_ticks: int) -> float:
     target = EnuPoint(2000.0, 300.0)
     past: collections.deque[Telemetry] = collections.deque(maxlen=lag_ticks + 1)
     track: list[tuple[float, float, float]] = []
-    for _ in range(220):
+    for _ in range(300):
         past.append(v.snapshot())
         uav.tel = past[0]  # the report ``lag_ticks`` ticks old
         await v.follow(dash_setpoint(uav, target, VA_M_S, world.time_s))
         world.step(TICK_S)
         track.append((world.time_s, v.state.x_m, v.state.y_m))
-    (t0, x0, y0), (t1, x1, y1) = track[60], track[-1]  # after the acceleration
+    # after the acceleration and the catching up: a copter (as ArduCopter, jerk-limited) falls
+    # ~5 m behind the carrot while it speeds up and has closed on it ~12 s after the start
+    (t0, x0, y0), (t1, x1, y1) = track[150], track[-1]
     return math.hypot(x1 - x0, y1 - y0) / (t1 - t0)
 
 
