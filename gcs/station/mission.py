@@ -112,6 +112,7 @@ class Mission:
         self.resuming = False  # set by gcs.station.resume until the fleet has reported
         self.takeovers = takeover.TakeoverWatch(config.uav_kind)  # modes changed from outside
         self.plane = PlaneState()  # planes: limits, radius trims (gcs.station.plane_guidance)
+        self.clock_steps = safety.ClockSteps(1.0 / config.guidance_rate_hz)  # for link checks
 
     # ---- plumbing ----------------------------------------------------------------------------
 
@@ -199,6 +200,7 @@ class Mission:
 
     def tick(self, now_s: float) -> None:
         self.time_s = max(self.time_s, now_s)
+        self.clock_steps.tick(self.time_s)
         self._integrate_fuel()
         safety.check_links(self)
         takeover.check(self)

@@ -3,7 +3,13 @@
 * A UAV whose telemetry stops for ``link_timeout_s`` (mission clock), or that reports its link
   down, is ``lost``: out of the protection schedule (the others are re-phased) and out of
   dispatch; its threat goes back to the queue.  When its link comes back it flies back to the
-  convoy (``returning``) and rejoins.
+  convoy (``returning``) and rejoins.  Links are checked once a tick, and the mission clock
+  (the vehicles') moves on from tick to tick in steps that are not always one control period
+  (messages arrive in bursts under load): a link is declared lost in the last tick before its
+  silence would pass the timeout, judged by the largest step of the last ticks
+  (:class:`ClockSteps`), so it is lost within ``link_timeout_s`` of the last message as long
+  as the clock does not step further than that (at most ``MAX_LINK_LOOKAHEAD_S``: a longer
+  step is the station itself starved, see docs/reliability.md).
 * A UAV whose launch fails (arm or take-off refused, or timed out) is launched again after a
   back-off in mission time, at most ``MAX_LAUNCH_RETRIES`` times; then it is left out of the team
   (``standby`` on the ground, or sent home if it is in the air) so the others form without it.
@@ -16,6 +22,7 @@ setpoint) and the route checks (every waypoint and re-plan).
 
 from __future__ import annotations
 
+from collections import deque
 from typing import TYPE_CHECKING
 
 from gcs.station.actions import Launch
@@ -27,24 +34,51 @@ if TYPE_CHECKING:
 _NOT_FLYING = (UavRole.STANDBY, UavRole.RETURNING_TO_LAUNCH)
 MAX_LAUNCH_RETRIES = 3
 LAUNCH_BACKOFF_S = 2.0  # mission seconds before the first retry; doubled for each further one
+CLOCK_STEP_WINDOW = 20  # ticks over which the mission clock's largest step is kept
+MAX_LINK_LOOKAHEAD_S = 0.5  # never declare a link lost more than this before its timeout
+_LINK_EPS_S = 1e-6  # float rounding of the clock's sums
+
+
+class ClockSteps:
+    """How far the mission clock moves from one tick to the next: the largest step of the
+    last ``CLOCK_STEP_WINDOW`` ticks, at least the control period, at most
+    ``MAX_LINK_LOOKAHEAD_S`` (what the next tick is expected to add, at worst)."""
+
+    def __init__(self, period_s: float) -> None:
+        self.period_s = period_s
+        self._steps: deque[float] = deque(maxlen=CLOCK_STEP_WINDOW)
+        self._last_s: float | None = None
+
+    def tick(self, now_s: float) -> None:
+        if self._last_s is not None:
+            self._steps.append(now_s - self._last_s)
+        self._last_s = now_s
+
+    @property
+    def next_step_s(self) -> float:
+        return min(max(self.period_s, max(self._steps, default=0.0)), MAX_LINK_LOOKAHEAD_S)
 
 
 def check_links(m: Mission) -> None:
     timeout = m.config.link_timeout_s
+    ahead_s = m.clock_steps.next_step_s
     for uav in m.uavs.values():
         if uav.role in _NOT_FLYING or uav.last_seen_s is None:
             continue
-        stale = m.time_s - uav.last_seen_s > timeout
-        down = stale or (uav.tel is not None and not uav.tel.link_ok)
-        if down and uav.link_ok:
+        silent = m.time_s - uav.last_seen_s
+        # lost now if by the next tick it would have been silent for longer than the timeout;
+        # back only once it was heard from (not when the lookahead shrinks)
+        stale = silent + ahead_s > timeout + _LINK_EPS_S
+        fresh = silent + MAX_LINK_LOOKAHEAD_S <= timeout
+        said_down = uav.tel is not None and not uav.tel.link_ok
+        if (stale or said_down) and uav.link_ok:
             uav.link_ok = False
-            silent = m.time_s - uav.last_seen_s
             m.emit(EventKind.LINK_LOST,
                    f"{uav.uav_id}: link lost (no telemetry for {silent:.1f} s); it leaves the "
                    "protection and dispatch", uav_id=uav.uav_id, silent_s=silent)
             m.requeue_threat_of(uav)
             m._set_role(uav, UavRole.LOST, "link lost")
-        elif not down and not uav.link_ok:
+        elif fresh and not said_down and not uav.link_ok:
             uav.link_ok = True
             m.emit(EventKind.LINK_RESTORED, f"{uav.uav_id}: link restored", uav_id=uav.uav_id)
             if uav.tel is not None and uav.tel.in_air:

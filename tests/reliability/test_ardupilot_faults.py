@@ -32,12 +32,12 @@ from sitl.ardupilot import can_isolate
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timeout(240)]
 
-TICK_S = 0.1
 LINK_TIMEOUT_S = 3.0
 # a link is checked once a tick, at the tick's mission time: the vehicles' clock, which moves on
-# as their messages arrive (in steps of up to a message period, not always exactly a tick):
-# measured 3.00-3.14 s of silence at detection on real SITL at 5x
-DETECTED_WITHIN_S = LINK_TIMEOUT_S + 2 * TICK_S
+# as their messages arrive (in steps that are not always one tick: 3.14 s of silence was once
+# measured at detection on real SITL at 5x); the station declares it lost in the last tick
+# before its silence would pass the timeout (gcs.station.safety.ClockSteps), so within 3 s
+DETECTED_WITHIN_S = LINK_TIMEOUT_S + 1e-6
 BIN = os.environ.get("ARDUPILOT_SITL_BIN")
 
 

@@ -80,8 +80,9 @@ async def test_link_cut_mid_dispatch_detected_reassigned_rephased_and_rejoined(
     ev = _events(tmp_path)
 
     (lost_ev,) = [e for e in ev if e["kind"] == "link-lost" and e["data"]["uav_id"] == lost]
-    # detected within 3 s (+ one control tick) of the last message the UAV got through
-    assert lost_ev["data"]["silent_s"] <= 3.0 + TICK_S + 1e-6
+    # detected within 3 s of the last message the UAV got through (the vehicles' clock), and
+    # not long before (the station's lookahead is the clock's largest recent step)
+    assert 3.0 - 0.5 < lost_ev["data"]["silent_s"] <= 3.0 + 1e-6
     # and within 3 s of the cut itself, plus the ticks the console line takes to reach the
     # simulator (forwarded on the next tick, written on the one after) and one check tick
     assert cut.cut_at_s <= lost_ev["time_s"] <= cut.cut_at_s + 3.0 + 4 * TICK_S

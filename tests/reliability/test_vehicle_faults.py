@@ -61,6 +61,7 @@ async def test_a_crashed_vehicle_is_reported_and_the_others_finish(tmp_path: Pat
     ev = _events(tmp_path)
     (lost,) = [e for e in ev if e["kind"] == "link-lost"]
     assert lost["data"]["uav_id"] == "uav-3"
+    assert lost["data"]["silent_s"] <= 3.0 + 1e-6  # within 3 s of its last message
     assert crash.at_s < lost["time_s"] <= crash.at_s + 3.0 + 0.5
     assert not [e for e in ev if e["kind"] == "link-restored"]  # a crashed vehicle stays gone
     later = [e["data"]["team"] for e in ev
