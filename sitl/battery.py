@@ -1,7 +1,8 @@
 """The battery a simulated vehicle reports: energy drawn by its physics, as MAVLink sees it.
 
 The physics integrates the energy used (J); the battery turns it into the remaining charge, a
-resting voltage that falls with it (linear between full and empty cell voltages), a current
+resting voltage that falls with it (linear between full and empty cell voltages, scaled to the
+full voltage ``SIM_BATT_VOLTAGE`` when that is set, as real SITL's battery is), a current
 (power / voltage) and the charge consumed (mAh).  A *failure* (fault switch) makes the battery
 report critical at once: voltage at the empty level, 0 % remaining, fault bits set.
 """
@@ -23,6 +24,7 @@ class Battery:
     failed: bool = False
     energy_used_j: float = 0.0
     power_w: float = 0.0
+    full_v: float | None = None  # SIM_BATT_VOLTAGE: the full pack's voltage (None: cells x 4.2)
 
     @property
     def capacity_j(self) -> float:
@@ -41,7 +43,8 @@ class Battery:
     @property
     def voltage_v(self) -> float:
         frac = self.remaining_pct / 100.0
-        return self.cells * (CELL_EMPTY_V + (CELL_FULL_V - CELL_EMPTY_V) * frac)
+        scale = 1.0 if self.full_v is None else self.full_v / (self.cells * CELL_FULL_V)
+        return scale * self.cells * (CELL_EMPTY_V + (CELL_FULL_V - CELL_EMPTY_V) * frac)
 
     @property
     def current_a(self) -> float:

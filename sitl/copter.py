@@ -74,6 +74,7 @@ class CopterBehaviour(Behaviour):
             "GUID_TIMEOUT": ParamDef(3.0), "DISARM_DELAY": ParamDef(10, INT8),
             "BATT_CAPACITY": ParamDef(self.battery_capacity_mah, INT32),
             "FRAME_CLASS": ParamDef(1, INT8),
+            "FS_EKF_ACTION": ParamDef(1, INT8), "FS_EKF_THRESH": ParamDef(0.8),
         }
 
     def physics_from_params(self, phys: physics.VehicleParams,
@@ -161,6 +162,16 @@ class CopterBehaviour(Behaviour):
 
     def on_armed(self, v: SimVehicle) -> None:
         self.on_ground_since_s = v.now_s
+
+    def ekf_failsafe(self, v: SimVehicle, action: int) -> str | None:
+        """ArduCopter's failsafe_ekf_event: only in a mode that needs a position (unless
+        FS_EKF_ACTION is 3, "land even in STABILIZE"); 2: ALT_HOLD, else LAND."""
+        if v.mode not in self.position_modes and action != 3:
+            return None
+        mode = ALT_HOLD if action == 2 else LAND
+        if self.set_mode(v, mode) != ACCEPTED:
+            self.set_mode(v, LAND)
+        return self.mode_names[v.mode]
 
     def landed_state(self, v: SimVehicle) -> int:
         if self.takeoff_alt_m is not None:

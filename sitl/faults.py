@@ -8,6 +8,7 @@ applies at once)::
     latency:2:0.3     delay its packets by 0.3 s each way   crash:2       vehicle 2's task ends
     battery:1@120     vehicle 1's battery fails at t = 120 s
     deny:2            vehicle 2 answers every command DENIED  allow:2   it obeys again
+    freeze:2          vehicle 2's process stops (SIGSTOP)     thaw:2    it goes on (SIGCONT)
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ _KINDS: dict[str, tuple[int, Callable[[World, int, list[float]], None]]] = {
     "deny": (0, lambda w, s, a: w.deny_commands(s, True)),
     "allow": (0, lambda w, s, a: w.deny_commands(s, False)),
     "battery": (0, lambda w, s, a: w.fail_battery(s)),
+    "freeze": (0, lambda w, s, a: w.freeze(s)),
+    "thaw": (0, lambda w, s, a: w.thaw(s)),
 }
 
 

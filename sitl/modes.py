@@ -178,13 +178,21 @@ class Behaviour:
         self.flying = False
         v.mission.started = False
 
-    def battery_failsafe(self, v: SimVehicle) -> None:
-        """The battery went critical: do what BATT_FS_CRT_ACT says (0, the default: nothing)."""
-        mode = self.battery_actions.get(int(v.params["BATT_FS_CRT_ACT"]))
+    def battery_failsafe(self, v: SimVehicle, action: int | None = None) -> None:
+        """A battery failsafe: do what ``action`` (BATT_FS_LOW_ACT / BATT_FS_CRT_ACT) says;
+        None: BATT_FS_CRT_ACT (0, the default: nothing)."""
+        if action is None:
+            action = int(v.params["BATT_FS_CRT_ACT"])
+        mode = self.battery_actions.get(action)
         if mode is not None and v.armed:
             v.statustext(mav.MAV_SEVERITY_CRITICAL,
                          f"Battery failsafe: {self.mode_names.get(mode, mode)}")
             self.set_mode(v, mode)
+
+    def ekf_failsafe(self, v: SimVehicle, action: int) -> str | None:
+        """The EKF lost its position in flight (FS_EKF_ACTION): the name of the mode switched
+        to, or None (nothing done; only ArduCopter's EKF failsafe is simulated)."""
+        return None
 
     def landed_state(self, v: SimVehicle) -> int:
         if not self.flying:

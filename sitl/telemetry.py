@@ -126,7 +126,7 @@ def send_gps_raw_int(v: SimVehicle) -> None:
     lat, lon = v.position_deg
     s = v.state
     speed = math.hypot(s.ve_m_s, s.vn_m_s)
-    if not v.position_ok:
+    if not v.position_ok or not v.failsafes.gps_ok:
         v.mav.gps_raw_int_send(v.time_boot_ms * 1000, mav.GPS_FIX_TYPE_NO_FIX, 0, 0, 0,
                                9999, 9999, 0, 0, 0)
         return

@@ -29,7 +29,8 @@ from typing import Any, ClassVar
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from sitl import physics
-from sitl.battery import Battery
+from sitl.battery import CELL_FULL_V, Battery
+from sitl.failsafes import Failsafes, battery_params
 from sitl.frame import LocalOrigin
 from sitl.ftp import on_file_transfer_protocol
 from sitl.guided_item import fly_here
@@ -44,6 +45,7 @@ from sitl.vehicle_commands import COMMON_COMMANDS, position_target
 log = logging.getLogger(__name__)
 
 HEARTBEAT_INTERVAL_S = 1.0
+MAX_HELD_PACKETS = 10_000  # what a frozen vehicle keeps of what it is sent
 
 
 @dataclass(frozen=True)
@@ -80,7 +82,9 @@ class SimVehicle:
         heading_rad = math.radians(90.0 - home.heading_deg)
         self.state = physics.State(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, heading_rad)
         self.phys: physics.VehicleParams = self.behaviour.default_physics()
-        defs = common_params(self.sysid) | self.behaviour.param_defs()
+        full_v = CELL_FULL_V * self.behaviour.battery_cells
+        defs = common_params(self.sysid) | battery_params(full_v) | self.behaviour.param_defs()
+        self.failsafes = Failsafes()
         self.params = ParamTable(defs, self._param_changed)
         self.battery = Battery(self.params["BATT_CAPACITY"], self.behaviour.battery_cells)
         self.phys = self.behaviour.physics_from_params(self.phys, self.params)
@@ -96,6 +100,8 @@ class SimVehicle:
         self.boot_s = 0.0
         self.started = False
         self.crashed = False
+        self.frozen = False  # the freeze switch (SIGSTOP of a real instance)
+        self._held_input: list[tuple[object, bytes]] = []  # what came while frozen
         self.armed = False
         self.mode = self.behaviour.initial_mode
         self.home_set = False
@@ -131,6 +137,19 @@ class SimVehicle:
             self.boot_s = self.world_now_s
             log.info("sysid %d (%s) booted", self.sysid, self.spec.type.value)
 
+    def freeze(self) -> None:
+        self.frozen = True
+
+    def thaw(self) -> None:
+        """Go on: the clock from where it stopped (boot moves by the time frozen), then what
+        was sent meanwhile, in order, as a stopped process reads its socket buffers."""
+        if not self.frozen:
+            return
+        self.frozen = False
+        held, self._held_input = self._held_input, []
+        for channel, data in held:
+            self.receive(channel, data)
+
     def _channel_closed(self, channel: object) -> None:
         self._parsers.pop(channel, None)
         self._streams.pop(channel, None)
@@ -159,7 +178,8 @@ class SimVehicle:
 
     @property
     def position_ok(self) -> bool:
-        return self.started and self.now_s >= self.config.position_delay_s
+        return (self.started and self.now_s >= self.config.position_delay_s
+                and not self.failsafes.position_lost(self.now_s))
 
     @property
     def position_deg(self) -> tuple[float, float]:
@@ -229,6 +249,11 @@ class SimVehicle:
 
     def step(self, world_now_s: float, dt_s: float) -> None:
         """Advance by ``dt_s`` simulated seconds (called by the world for every vehicle)."""
+        if self.frozen:
+            if self.started:
+                self.boot_s += world_now_s - self.world_now_s  # its clock stands still
+            self.world_now_s = world_now_s
+            return
         self.world_now_s = world_now_s
         if not self.started or self.crashed:
             return
@@ -239,6 +264,7 @@ class SimVehicle:
         self.state = physics.step(self.phys, self.state, target, dt_s)
         self.battery.update(self.state.energy_used_j, physics.energy_rate_w(self.phys, self.state))
         self.behaviour.after_step(self)
+        self.failsafes.step(self)
         # each channel at its own rates (with no channel at all, the defaults are still encoded)
         for channel in self.transport.channels() or [None]:
             intervals = self._streams.get(channel) if channel is not None else None
@@ -260,7 +286,7 @@ class SimVehicle:
     def tick(self) -> None:
         """Once per world tick (wall-clock paced work: paced parameter lists, mission retries),
         each to the channel that asked for it."""
-        if self.started and not self.crashed:
+        if self.started and not self.crashed and not self.frozen:
             try:
                 self.reply_channel = self._param_channel
                 self.params.send_pending(self.mav)
@@ -272,11 +298,19 @@ class SimVehicle:
     def _param_changed(self, name: str, value: float) -> None:
         if name == "BATT_CAPACITY" and value > 0:
             self.battery.capacity_mah = value
+        if name == "SIM_BATT_VOLTAGE":
+            if value <= 0:
+                raise ValueError("SIM_BATT_VOLTAGE must be positive")
+            self.battery.full_v = value
         self.phys = self.behaviour.physics_from_params(self.phys, self.params)
 
     # -- receiving ----------------------------------------------------------------------------
 
     def receive(self, channel: object, data: bytes) -> None:
+        if self.frozen:
+            if len(self._held_input) < MAX_HELD_PACKETS:  # a full socket buffer drops the rest
+                self._held_input.append((channel, data))
+            return
         if not self.started or self.crashed:
             return
         parser = self._parsers.get(channel)

@@ -29,6 +29,7 @@ from types import TracebackType
 
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
+from sitl.failsafes import CRITICAL
 from sitl.spec import DEFAULT_HOME, PORT_STRIDE, TCP_BASE_PORT, UDP_BASE_PORT, Home, VehicleSpec
 from sitl.transport import LinkFaults
 from sitl.vehicle import SimVehicle, VehicleConfig
@@ -194,9 +195,20 @@ class World:
         self._closing.add(task)  # keep a reference until it is done
         task.add_done_callback(self._closing.discard)
 
+    def freeze(self, sysid: int) -> None:
+        """The vehicle's process stopped (SIGSTOP of a real SITL instance): it is not simulated,
+        its clock stands still, it sends nothing and what it is sent waits for it."""
+        self.vehicle(sysid).freeze()
+
+    def thaw(self, sysid: int) -> None:
+        """Continued (SIGCONT): its clock goes on from where it stopped, what it was sent
+        meanwhile is read at once."""
+        self.vehicle(sysid).thaw()
+
     def fail_battery(self, sysid: int) -> None:
         """The battery reports critical (0 %, empty voltage) and the failsafe runs."""
         v = self.vehicle(sysid)
+        v.failsafes.battery_level = CRITICAL
         v.battery.failed = True
         v.statustext(mav.MAV_SEVERITY_CRITICAL, "Battery 1 is critical")
         v.behaviour.battery_failsafe(v)

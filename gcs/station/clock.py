@@ -36,6 +36,7 @@ MAX_VEHICLE_LAG_S = 1.0
 LATE_TICK_PERIODS = 2.0  # a tick is late when the mission clock stepped more than this x period
 KEPT_UP_LATE_FRACTION = 0.01  # the loop "kept up" when at most this fraction of ticks was late
 LAG_WARNING_WALL_S = 10.0  # at most one lag warning this often
+LOOP_STALL_WALL_S = 0.05  # a tick that wakes this much late: the station itself was stalled
 
 
 class LoopLag:
@@ -140,6 +141,9 @@ class VehicleClock:
     than the others: separate simulator processes under load) is pulled up to that bound, so
     it is not taken for a lost link (a real SITL instance starved of CPU, or one stopped and
     continued: what it sends now is news); the total correction per vehicle is in ``lag``.
+    The fleet counts as silent only while the station listens: a tick that wakes late by more
+    than ``LOOP_STALL_WALL_S`` (the station's process starved, its event loop not running) adds
+    that time to a deaf allowance, so a station stall is not taken for every link lost (F12).
     """
 
     def __init__(self, period_s: float = 0.1, speedup: float = 1.0) -> None:
@@ -152,6 +156,7 @@ class VehicleClock:
         self._last: dict[str, tuple[float, float, float]] = {}
         self._now: float | None = None
         self._wall_at_now = time.monotonic()
+        self._deaf_wall_s = 0.0  # of the wall time since _wall_at_now, the loop's own stalls
         self._next_wall = time.monotonic()
         self.lag = LoopLag(period_s)
 
@@ -161,8 +166,10 @@ class VehicleClock:
         # Between snapshots time moves on at most one period (a busy loop must not run the
         # mission clock ahead of the vehicles: their links would seem to time out).  Only when
         # the whole fleet has been silent for SILENT_FLEET_WALL_S of wall time does it move on
-        # with the wall clock (bounded), so the silent vehicles' links do time out.
-        silent_wall = time.monotonic() - self._wall_at_now
+        # with the wall clock (bounded), so the silent vehicles' links do time out.  Wall time
+        # the station itself was not running (its tick woke late: the process starved) is not
+        # the fleet's silence: its messages wait in the sockets meanwhile (F12).
+        silent_wall = time.monotonic() - self._wall_at_now - self._deaf_wall_s
         cap = MAX_EXTRAPOLATION_S if silent_wall >= SILENT_FLEET_WALL_S else self.period_s
         return self._now + min(silent_wall * self.speedup, cap)
 
@@ -203,6 +210,7 @@ class VehicleClock:
         if self._now is None or aligned > self._now:
             self._now = aligned
             self._wall_at_now = wall
+            self._deaf_wall_s = 0.0
         return tel if aligned == tel.time_s else replace(tel, time_s=aligned)
 
     async def next_tick(self) -> None:
@@ -211,5 +219,9 @@ class VehicleClock:
         if delay < -1.0:  # far behind (a stall): do not try to catch up in a burst
             self._next_wall = time.monotonic()
             delay = 0.0
+        wake_at = time.monotonic() + max(delay, 0.0)
         await asyncio.sleep(max(delay, 0.0))
+        overslept = time.monotonic() - wake_at
+        if overslept > LOOP_STALL_WALL_S:  # the event loop did not run: deaf, not a silence
+            self._deaf_wall_s += overslept
         self.lag.tick(self.now_s())

@@ -137,6 +137,7 @@ async def run_flown(
     *, backend: str = "builtin", speedup: float = 10.0,
     extra_hooks: tuple[TickHook, ...] = (), console: list[str] | None = None,
     forward: Sequence[str] = (), tlog: bool = False,
+    on_simulator: Callable[[Simulator], None] | None = None,
 ) -> dict[str, Any]:
     """Start the simulator, fly the whole scenario, write the report to ``out``.
 
@@ -146,7 +147,9 @@ async def run_flown(
     cancellation's message; the cancellation goes on after the report).
 
     With ``tlog``, every vehicle's MAVLink traffic is written as ``.tlog`` files beside the
-    report; ``forward``: extra MAVLink endpoints (:class:`gcs.vehicles.mavsdk_hub.MavsdkHub`)."""
+    report; ``forward``: extra MAVLink endpoints (:class:`gcs.vehicles.mavsdk_hub.MavsdkHub`);
+    ``on_simulator`` is told the simulator once it runs (its ports: a second ground station
+    reaches a vehicle's SERIAL1 on its port + 2)."""
     from gcs.report import RunResult, write_report
     from gcs.vehicles.mavsdk_tlog import TlogRecorder
 
@@ -154,6 +157,8 @@ async def run_flown(
             flown_station(scenario, sim, db, speedup, forward=forward,
                           tlog=TlogRecorder(out) if tlog else None) as run:
         station = run.station
+        if on_simulator is not None:
+            on_simulator(sim)
         if console is not None:  # lines the caller adds while it runs go to the simulator
             station.hooks.insert(0, _Forward(console, run.console))
         station.hooks += [h for h in (progress, *extra_hooks) if h is not None]

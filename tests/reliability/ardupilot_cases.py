@@ -1,10 +1,15 @@
-"""Faults on real ArduPilot SITL, run inside a loopback-only network namespace.
+"""Faults on real ArduPilot SITL (inside a loopback-only network namespace) and their twins on
+the built-in simulator.
 
-``python -m tests.reliability.ardupilot_cases CASE OUT`` flies one case (figure12 with spare UAVs,
-``--backend ardupilot``) through :func:`gcs.station.flown.run_flown`, injects its fault from a tick
-hook and writes the report to ``OUT`` plus ``OUT/fault.json`` (what was done, when, in mission
-time).  The test (:mod:`tests.reliability.test_ardupilot_faults`) starts it under
-``unshare -rn`` (real SITL binds every interface) and asserts on what it wrote.
+``python -m tests.reliability.ardupilot_cases CASE OUT [BACKEND]`` flies one case (figure12 with
+spare UAVs, ``--backend ardupilot`` unless BACKEND is ``builtin``) through
+:func:`gcs.station.flown.run_flown`, injects its fault from a tick hook and writes the report to
+``OUT`` plus ``OUT/fault.json`` (what was done, when, in mission time).  The test
+(:mod:`tests.reliability.test_ardupilot_faults`) starts it under ``unshare -rn`` (real SITL binds
+every interface) and asserts on what it wrote; the built-in twins (:func:`main` with
+``builtin``, in the test's own process) are asserted the same way.  On the built-in simulator a
+process's SIGSTOP / SIGCONT / SIGKILL is its ``freeze:K`` / ``thaw:K`` / ``crash:K`` switch, and
+the parameters go over the same SERIAL1 port (the vehicle's port + 2).
 
 Faults:
 
@@ -38,8 +43,9 @@ from gcs.station.state import MissionPhase, UavRole
 from tests.reliability.procs import TOKEN
 from tests.station.conftest import scenario_with
 
-SPEEDUP = 5.0
-SERIAL1_PORT = 5762  # + 10 * instance: ArduPilot SITL's SERIAL1 (tcp)
+SPEEDUP = 5.0  # real SITL
+BUILTIN_SPEEDUP = 10.0
+SWITCHES = {signal.SIGSTOP: "freeze", signal.SIGCONT: "thaw", signal.SIGKILL: "crash"}
 
 
 def instance_pid(instance: int) -> int:
@@ -78,13 +84,12 @@ def sysid(uav_id: str) -> int:
     return int(uav_id.split("-")[1])  # uav-k is system id k, instance k - 1
 
 
-def set_params(uav_id: str, params: dict[str, float], done: list[str]) -> None:
-    """PARAM_SET over the vehicle's SERIAL1 port in a thread (a second ground station); each
+def set_params(uav_id: str, params: dict[str, float], done: list[str], port: int) -> None:
+    """PARAM_SET over the vehicle's SERIAL1 ``port`` in a thread (a second ground station); each
     parameter the vehicle confirmed (PARAM_VALUE with the value) goes into ``done``."""
     def send() -> None:
         from pymavlink import mavutil
 
-        port = SERIAL1_PORT + 10 * (sysid(uav_id) - 1)
         link = mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=250)
         try:
             link.wait_heartbeat(timeout=10)
@@ -113,8 +118,24 @@ def _confirmed(link: Any, name: str, value: float, timeout_s: float = 2.0) -> bo
 class Fault:
     """Base of the tick hooks: records what it did in ``record``."""
 
-    def __init__(self) -> None:
+    def __init__(self, backend: str = "ardupilot") -> None:
         self.record: dict[str, Any] = {}
+        self.backend = backend
+        self.console: list[str] = []  # the built-in simulator's fault switches
+        self.ports: list[int] = []  # each vehicle's (SERIAL0) TCP port, by instance
+
+    def on_simulator(self, sim: Any) -> None:
+        self.ports = list(sim.tcp_ports)
+
+    def signal(self, uav_id: str, sig: signal.Signals) -> None:
+        """The vehicle's process gets ``sig`` (the built-in simulator: the matching switch)."""
+        if self.backend == "builtin":
+            self.console.append(f"{SWITCHES[sig]}:{sysid(uav_id)}")
+        else:
+            os.kill(instance_pid(sysid(uav_id) - 1), sig)
+
+    def serial1(self, uav_id: str) -> int:
+        return self.ports[sysid(uav_id) - 1] + 2
 
     def formed_moving(self, m: Mission) -> bool:
         return m.phase == MissionPhase.ESCORTING and m.convoy.driving and bool(m.escorts())
@@ -126,14 +147,14 @@ class Kill(Fault):
         if "dispatch_uav" not in r:
             for u in m.uavs.values():
                 if u.role == UavRole.DISPATCHED and u.threat_id == "T1":
-                    os.kill(instance_pid(sysid(u.uav_id) - 1), signal.SIGKILL)
+                    self.signal(u.uav_id, signal.SIGKILL)
                     r.update(dispatch_uav=u.uav_id, dispatch_kill_s=m.time_s,
                              dispatch_last_seen_s=u.last_seen_s)
         elif "escort_uav" not in r and m.time_s >= r["dispatch_kill_s"] + 40.0:
             escorts = [u for u in m.escorts() if u.uav_id != r["dispatch_uav"]]
             if escorts:
                 u = escorts[-1]
-                os.kill(instance_pid(sysid(u.uav_id) - 1), signal.SIGKILL)
+                self.signal(u.uav_id, signal.SIGKILL)
                 r.update(escort_uav=u.uav_id, escort_kill_s=m.time_s,
                          escort_last_seen_s=u.last_seen_s)
 
@@ -147,10 +168,10 @@ class Freeze(Fault):
             if self.formed_moving(m) and m.start_time_s is not None \
                     and m.time_s - m.start_time_s > 30.0:
                 u = m.escorts()[0]
-                os.kill(instance_pid(sysid(u.uav_id) - 1), signal.SIGSTOP)
+                self.signal(u.uav_id, signal.SIGSTOP)
                 r.update(uav=u.uav_id, stop_s=m.time_s, last_seen_s=u.last_seen_s)
         elif "cont_s" not in r and m.time_s >= r["stop_s"] + self.FOR_S:
-            os.kill(instance_pid(sysid(r["uav"]) - 1), signal.SIGCONT)
+            self.signal(r["uav"], signal.SIGCONT)
             r["cont_s"] = m.time_s
 
 
@@ -158,8 +179,8 @@ class Failsafe(Fault):
     BATTERY: ClassVar[dict[str, float]] = {
         "BATT_LOW_VOLT": 10.5, "BATT_LOW_TIMER": 2, "BATT_FS_LOW_ACT": 2, "SIM_BATT_VOLTAGE": 9.5}
 
-    def __init__(self) -> None:
-        super().__init__()
+    def __init__(self, backend: str = "ardupilot") -> None:
+        super().__init__(backend)
         self.sent: list[str] = []
 
     def __call__(self, m: Mission, now_s: float) -> None:
@@ -168,13 +189,13 @@ class Failsafe(Fault):
             if self.formed_moving(m) and m.start_time_s is not None \
                     and m.time_s - m.start_time_s > 30.0:
                 u = m.escorts()[0]
-                set_params(u.uav_id, {"SIM_GPS1_ENABLE": 0}, self.sent)
+                set_params(u.uav_id, {"SIM_GPS1_ENABLE": 0}, self.sent, self.serial1(u.uav_id))
                 r.update(gps_uav=u.uav_id, gps_s=m.time_s, gps_mode=_mode(u))
         elif "battery_uav" not in r and m.time_s >= r["gps_s"] + 30.0:
             others = [u for u in m.escorts() if u.uav_id != r["gps_uav"]]
             if others:
                 u = others[0]
-                set_params(u.uav_id, self.BATTERY, self.sent)
+                set_params(u.uav_id, self.BATTERY, self.sent, self.serial1(u.uav_id))
                 r.update(battery_uav=u.uav_id, battery_s=m.time_s, battery_mode=_mode(u))
         r["params_confirmed"] = list(self.sent)
         modes = r.setdefault("modes", {})
@@ -272,16 +293,18 @@ def scenario(uavs: int) -> Scenario:
                                       "duration_s = 400.0": "duration_s = 600.0"})
 
 
-async def main(case: str, out: Path) -> int:
+async def main(case: str, out: Path, backend: str = "ardupilot") -> int:
     if case == "restart":
         return await asyncio.to_thread(restart, out)
     uavs, fault_type = CASES[case]
     s = scenario(uavs)
-    fault = fault_type()
+    fault = fault_type(backend)
     out.mkdir(parents=True, exist_ok=True)
     try:
-        await run_flown(s, out, out / "m.sqlite", check_flyable(s), backend="ardupilot",
-                        speedup=SPEEDUP, extra_hooks=(fault,))
+        await run_flown(s, out, out / "m.sqlite", check_flyable(s), backend=backend,
+                        speedup=SPEEDUP if backend == "ardupilot" else BUILTIN_SPEEDUP,
+                        extra_hooks=(fault,), console=fault.console,
+                        on_simulator=fault.on_simulator)
     finally:
         (out / "fault.json").write_text(json.dumps(fault.record, indent=1))
     return 0
@@ -292,4 +315,4 @@ if __name__ == "__main__":
 
     logging.basicConfig(level=logging.WARNING, stream=sys.stderr,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    sys.exit(asyncio.run(main(sys.argv[1], Path(sys.argv[2]))))
+    sys.exit(asyncio.run(main(sys.argv[1], Path(sys.argv[2]), *sys.argv[3:4])))

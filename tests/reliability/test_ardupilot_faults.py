@@ -13,7 +13,9 @@ namespace (``unshare -rn``: real SITL binds every interface), figure12 with spar
   flying.
 
 They run where ``ARDUPILOT_SITL_BIN`` is set (CI sets it when the binaries are there) and skip
-with the reason otherwise.
+with the reason otherwise.  The freeze and the failsafes have built-in twins (``builtin``: the
+same case on the built-in simulator at 10x, its ``freeze:K`` / ``thaw:K`` switches and its own
+ArduPilot failsafes, asserted exactly the same way), which run everywhere.
 """
 
 from __future__ import annotations
@@ -55,15 +57,16 @@ def in_namespace(argv: list[str]) -> list[str]:
     return ["unshare", "-rn", "sh", "-c", 'ip link set lo up && exec "$0" "$@"', *argv]
 
 
-def fly_case(case: str, out: Path, report: bool = True
+def fly_case(case: str, out: Path, report: bool = True, backend: str = "ardupilot"
              ) -> tuple[dict[str, Any], list[dict[str, Any]], dict[str, Any]]:
-    needs_real_sitl()
+    argv = [sys.executable, "-m", "tests.reliability.ardupilot_cases", case, str(out), backend]
+    if backend == "ardupilot":
+        needs_real_sitl()
+        argv = in_namespace(argv)
     log = out.parent / f"{case}.log"
     with log.open("w") as fh:
-        proc = subprocess.Popen(
-            in_namespace([sys.executable, "-m", "tests.reliability.ardupilot_cases", case,
-                          str(out)]),
-            stdout=fh, stderr=subprocess.STDOUT, start_new_session=True)
+        proc = subprocess.Popen(argv, stdout=fh, stderr=subprocess.STDOUT,
+                                start_new_session=True)
         try:
             rc = proc.wait(timeout=200)
         except subprocess.TimeoutExpired:
@@ -131,8 +134,9 @@ def test_sigkill_mid_dispatch_and_mid_escort(tmp_path: Path) -> None:
     mission_complete(summary)
 
 
-def test_sigstop_then_sigcont_is_lost_then_rejoins(tmp_path: Path) -> None:
-    summary, ev, fault = fly_case("freeze", tmp_path / "freeze")
+@pytest.mark.parametrize("backend", ["builtin", "ardupilot"])
+def test_sigstop_then_sigcont_is_lost_then_rejoins(tmp_path: Path, backend: str) -> None:
+    summary, ev, fault = fly_case("freeze", tmp_path / "freeze", backend=backend)
     uav = fault["uav"]
     lost = first_after(of_kind(ev, "link-lost", uav), fault["stop_s"])
     assert lost["data"]["silent_s"] <= DETECTED_WITHIN_S
@@ -148,14 +152,15 @@ def test_sigstop_then_sigcont_is_lost_then_rejoins(tmp_path: Path) -> None:
     mission_complete(summary)
 
 
+@pytest.mark.parametrize("backend", ["builtin", "ardupilot"])
 def test_ardupilot_failsafes_take_a_copter_over_and_the_station_carries_on(
-    tmp_path: Path,
+    tmp_path: Path, backend: str,
 ) -> None:
     """GPS off on one escort (ArduCopter's EKF failsafe: LAND), a low battery on another (its
     battery failsafe: RTL): the station sees each mode change as a takeover, stops commanding
     the copter (it stays in the failsafe's mode: nothing switches it back to GUIDED) and flies
     the mission with the others."""
-    summary, ev, fault = fly_case("failsafe", tmp_path / "failsafe")
+    summary, ev, fault = fly_case("failsafe", tmp_path / "failsafe", backend=backend)
     assert f"{fault['gps_uav']}:SIM_GPS1_ENABLE" in fault["params_confirmed"]
     assert f"{fault['battery_uav']}:SIM_BATT_VOLTAGE" in fault["params_confirmed"]
     for uav, at, modes_expected in ((fault["gps_uav"], fault["gps_s"], {"LAND"}),

@@ -113,3 +113,43 @@ def test_vehicles_on_one_clock_are_never_re_anchored(wall: FakeWall) -> None:
             t = 5.0 + 0.1 * i
             assert clock.observe(tel(vid, t)).time_s == pytest.approx(t)
         wall.t += 0.01
+
+
+class StarvedSleep:
+    """``asyncio.sleep`` for the clock: the wall clock moves on by the delay, plus ``starve_s``
+    once (the station's process not scheduled while it slept)."""
+
+    def __init__(self, wall: FakeWall) -> None:
+        self.wall = wall
+        self.starve_s = 0.0
+
+    async def __call__(self, delay: float) -> None:
+        self.wall.t += delay + self.starve_s
+        self.starve_s = 0.0
+
+
+async def test_a_station_starved_in_its_sleep_is_not_a_silent_fleet(
+    wall: FakeWall, monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """F12: the station's process not scheduled for 1.5 s of wall time (15 s of mission at 10x)
+    while the vehicles' messages wait in its sockets: the mission clock does not jump (every
+    link would be lost); a fleet that is silent while the station listens still moves it on."""
+    sleep = StarvedSleep(wall)
+    monkeypatch.setattr(clock_module.asyncio, "sleep", sleep)
+    clock = VehicleClock(0.1, speedup=10.0)
+    for i in range(10):
+        clock.observe(tel("uav-1", 5.0 + 0.1 * i))
+        clock.observe(tel("uav-2", 5.0 + 0.1 * i))
+        await clock.next_tick()
+    before = clock.now_s()
+    sleep.starve_s = 1.5
+    await clock.next_tick()
+    assert clock.now_s() <= before + 0.1 + 1e-9  # at most one period: no silent-fleet jump
+    for _ in range(3):  # its messages, read now, move it on as usual
+        clock.observe(tel("uav-1", 6.0 + 0.1 * _))
+        await clock.next_tick()
+    assert clock.now_s() == pytest.approx(6.2, abs=0.11)
+    # the whole fleet silent for 1.5 s of wall time while the station ticks: time moves on
+    for _ in range(150):
+        await clock.next_tick()
+    assert clock.now_s() >= 6.2 + 5.0
