@@ -40,9 +40,10 @@ def _parser() -> argparse.ArgumentParser:
         description="ArduPilot-compatible simulated fleet: prints each vehicle's type, system id "
         "and MAVLink addresses (instance I: sysid I+1, TCP 5760+10*I, UDP 14550+10*I).",
         epilog="Faults (also typed on stdin while running): drop:K restore:K loss:K:IN[:OUT] "
-        "latency:K:SECONDS crash:K battery:K deny:K allow:K, each with an optional @T "
-        "(simulated seconds). --backend ardupilot finds arducopter/arduplane/ardurover in "
-        "$ARDUPILOT_SITL_BIN or on PATH; real SITL binds its TCP ports on all interfaces.",
+        "latency:K:SECONDS crash:K battery:K deny:K allow:K freeze:K thaw:K, each with an "
+        "optional @T (simulated seconds). --backend ardupilot finds arducopter/arduplane/"
+        "ardurover in $ARDUPILOT_SITL_BIN or on PATH; real SITL binds its TCP ports on all "
+        "interfaces.",
     )
     p.add_argument("--vehicles", required=True, help="e.g. copter:3,rover:1,plane:2")
     p.add_argument("--home", default=DEFAULT_HOME.as_arg(), help="LAT,LON,ALT,HEADING")

@@ -185,8 +185,7 @@ class Behaviour:
             action = int(v.params["BATT_FS_CRT_ACT"])
         mode = self.battery_actions.get(action)
         if mode is not None and v.armed:
-            v.statustext(mav.MAV_SEVERITY_CRITICAL,
-                         f"Battery failsafe: {self.mode_names.get(mode, mode)}")
+            v.statustext(mav.MAV_SEVERITY_WARNING, "Battery Failsafe")  # ArduCopter 4.7's words
             self.set_mode(v, mode)
 
     def ekf_failsafe(self, v: SimVehicle, action: int) -> str | None:

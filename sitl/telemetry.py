@@ -138,7 +138,7 @@ def send_gps_raw_int(v: SimVehicle) -> None:
 
 def send_global_position_int(v: SimVehicle) -> None:
     s = v.state
-    lat, lon = v.position_deg if v.position_ok else (0.0, 0.0)
+    lat, lon = v.position_deg if v.has_origin else (0.0, 0.0)
     v.mav.global_position_int_send(
         v.time_boot_ms, _deg_e7(lat), _deg_e7(lon), round(v.altitude_amsl_m * 1000),
         round(v.relative_alt_m * 1000), round(s.vn_m_s * 100), round(s.ve_m_s * 100),

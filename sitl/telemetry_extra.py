@@ -86,7 +86,7 @@ def send_ahrs(v: SimVehicle) -> None:
 
 
 def send_ahrs2(v: SimVehicle) -> None:
-    lat, lon = v.position_deg if v.position_ok else (0.0, 0.0)
+    lat, lon = v.position_deg if v.has_origin else (0.0, 0.0)
     s = v.state
     v.mav.ahrs2_send(s.roll_rad, s.pitch_rad, _yaw_rad(v), v.altitude_amsl_m,
                      round(lat * 1e7), round(lon * 1e7))

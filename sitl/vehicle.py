@@ -178,8 +178,13 @@ class SimVehicle:
 
     @property
     def position_ok(self) -> bool:
-        return (self.started and self.now_s >= self.config.position_delay_s
-                and not self.failsafes.position_lost(self.now_s))
+        return self.has_origin and not self.failsafes.position_lost(self.now_s)
+
+    @property
+    def has_origin(self) -> bool:
+        """The EKF has had a position: GLOBAL_POSITION_INT carries its estimate from then on,
+        also once the position is lost (ArduPilot sends the last one it has, not 0, 0)."""
+        return self.started and self.now_s >= self.config.position_delay_s
 
     @property
     def position_deg(self) -> tuple[float, float]:
@@ -301,7 +306,7 @@ class SimVehicle:
         if name == "SIM_BATT_VOLTAGE":
             if value <= 0:
                 raise ValueError("SIM_BATT_VOLTAGE must be positive")
-            self.battery.full_v = value
+            self.failsafes.battery_voltage_set(value, self.now_s)
         self.phys = self.behaviour.physics_from_params(self.phys, self.params)
 
     # -- receiving ----------------------------------------------------------------------------

@@ -99,13 +99,15 @@ def _take_off(a: Link) -> None:
     a.conn.mav.request_data_stream_send(1, 1, mav.MAV_DATA_STREAM_ALL, 4, 1)
     a.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_HEARTBEAT, 250_000)
     deadline = time.monotonic() + 120.0
-    while a.command(mav.MAV_CMD_DO_SET_MODE, 1, GUIDED) != 0:  # until it has a position
-        assert time.monotonic() < deadline, "GUIDED refused for 120 s"
-        a.pump(0.5)
-    while a.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) != 0:
-        assert time.monotonic() < deadline, "arming refused for 120 s"
-        a.pump(0.5)
-    assert a.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, TAKEOFF_ALT_M) == 0
+    while True:  # real ArduCopter refuses to arm until its EKF has a position
+        results = (a.command(mav.MAV_CMD_DO_SET_MODE, 1, GUIDED),
+                   a.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1),
+                   a.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, TAKEOFF_ALT_M))
+        if results == (0, 0, 0):
+            break
+        texts = [m.text for m in a.seen[-300:] if m.get_type() == "STATUSTEXT"]
+        assert time.monotonic() < deadline, f"GUIDED, arm, take-off: {results}; {texts[-3:]}"
+        a.pump(1.0)
     up = a.wait("GLOBAL_POSITION_INT", 60.0,
                 lambda m: m.relative_alt >= 0.9 * TAKEOFF_ALT_M * 1000)
     assert up is not None, "never reached the take-off altitude"
@@ -166,6 +168,7 @@ def _timeline(msgs: list[Any], t0_ms: int) -> dict[str, Any]:
     statustexts: list[tuple[float, str]] = []
     modes: list[tuple[float, int]] = []
     fixes: list[tuple[float, int]] = []
+    volts: list[tuple[float, float]] = []
     armed = in_air = None
     for m in msgs:
         if getattr(m, "time_boot_ms", 0):
@@ -180,9 +183,12 @@ def _timeline(msgs: list[Any], t0_ms: int) -> dict[str, Any]:
             armed = bool(m.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
         elif kind == "GPS_RAW_INT" and (not fixes or fixes[-1][1] != m.fix_type):
             fixes.append((t, int(m.fix_type)))
+        elif kind == "SYS_STATUS" and (not volts or abs(volts[-1][1] - m.voltage_battery / 1000)
+                                       >= 0.05):
+            volts.append((t, m.voltage_battery / 1000))
         elif kind == "EXTENDED_SYS_STATE":
             in_air = m.landed_state == mav.MAV_LANDED_STATE_IN_AIR
-    return {"statustexts": statustexts, "modes": modes, "gps_fix": fixes,
+    return {"statustexts": statustexts, "modes": modes, "gps_fix": fixes, "volts": volts[:12],
             "armed_at_end": armed, "in_air_at_end": in_air}
 
 

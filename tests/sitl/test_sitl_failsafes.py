@@ -13,7 +13,8 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
-from sitl.failsafes import DEAD_RECKONING_S, EKF_CHECK_S
+from sitl.failsafes import BATT_VOLTAGE_FOLLOWS_S, DEAD_RECKONING_S, EKF_CHECK_S, GPS_FIX_LOST_S
+from sitl.faults import parse_fault
 from sitl.spec import parse_vehicles
 from tests.sitl.sim_support import MavClient, running_world
 
@@ -55,12 +56,19 @@ async def test_low_battery_voltage_runs_the_battery_failsafe_after_its_timer() -
             assert (await _set(c, name, value)).param_value == value
         assert (await _set(c, "SIM_BATT_VOLTAGE", 9.5)).param_value == pytest.approx(9.5)
         set_at = _boot_s(c)
-        status = await c.recv("SYS_STATUS", 2)
-        assert status.voltage_battery < 9500  # the pack now reads below the low voltage
+        status = await c.recv("SYS_STATUS", 2, lambda m: m.voltage_battery < 9500)
+        reads_at = _boot_s(c)  # the pack reads below the low voltage, a little later
+        assert BATT_VOLTAGE_FOLLOWS_S <= reads_at - set_at <= BATT_VOLTAGE_FOLLOWS_S + 0.5
+        assert status.voltage_battery > 9000
         text = await c.recv("STATUSTEXT", 5, lambda m: "Battery 1 is low" in m.text)
         assert text.severity == mav.MAV_SEVERITY_WARNING
         low_at = _boot_s(c)
-        assert 2.0 <= low_at - set_at <= 2.0 + 0.5  # BATT_LOW_TIMER, in the vehicle's clock
+        # BATT_LOW_TIMER after it reads low, in the vehicle's clock, give or take the 4 Hz
+        # stream's 0.25 s it was seen by (real: 4.0-5.0 s after the parameter in all)
+        assert 2.0 - 0.25 <= low_at - reads_at <= 2.0 + 0.5
+        assert 4.0 - 0.25 <= low_at - set_at <= 5.0
+        said = await c.recv("STATUSTEXT", 2)
+        assert said.text == "Battery Failsafe"
         await c.recv("HEARTBEAT", 2, lambda m: m.custom_mode == RTL)  # BATT_FS_LOW_ACT = 2
         # a failsafe only rises: nothing more while the voltage stays low
         seen = len(c.received)
@@ -78,17 +86,20 @@ async def test_gps_off_loses_the_position_and_the_ekf_failsafe_lands() -> None:
         off = await _set(c, "SIM_GPS1_ENABLE", 0, mav.MAV_PARAM_TYPE_INT8)
         assert off.param_value == 0
         off_at = _boot_s(c)
-        gps = await c.recv("GPS_RAW_INT", 2)
-        assert gps.fix_type < mav.GPS_FIX_TYPE_2D_FIX  # no fix at once
+        await c.recv("GPS_RAW_INT", 2, lambda m: m.fix_type < mav.GPS_FIX_TYPE_2D_FIX)
+        assert GPS_FIX_LOST_S <= _boot_s(c) - off_at <= GPS_FIX_LOST_S + 0.5  # real: 1.5 s
         assert (await c.recv("HEARTBEAT", 2)).custom_mode == GUIDED  # dead-reckoning still
         await c.recv("STATUSTEXT", 20, lambda m: m.text == "EKF variance")
         failsafe_at = _boot_s(c)
         assert DEAD_RECKONING_S + EKF_CHECK_S <= failsafe_at - off_at \
-            <= DEAD_RECKONING_S + EKF_CHECK_S + 0.5
+            <= DEAD_RECKONING_S + EKF_CHECK_S + 0.5  # real ArduCopter: 9.0 s, twice
         said = await c.recv("STATUSTEXT", 2, lambda m: "EKF Failsafe" in m.text)
         assert said.text == "EKF Failsafe: changed to LAND Mode"
         await c.recv("HEARTBEAT", 2, lambda m: m.custom_mode == LAND)
         assert await c.set_mode(1, GUIDED) != ACCEPTED  # no position: GUIDED refused
+        # but its estimate is still sent (ArduPilot's last position, never 0, 0)
+        estimate = await c.recv("GLOBAL_POSITION_INT", 2)
+        assert abs(estimate.lat / 1e7 - (-35.363261)) < 0.01 and estimate.lon != 0
         landed = await c.recv("STATUSTEXT", 20, lambda m: "Land complete" in m.text)
         assert landed is not None
         await c.aclose()
@@ -103,7 +114,7 @@ async def test_a_frozen_vehicle_is_silent_its_clock_stands_and_it_goes_on_after_
             await c.recv("HEARTBEAT", 2)
             assert await c.set_interval(sysid, mav.MAVLINK_MSG_ID_SYSTEM_TIME, 4) == ACCEPTED
         before = await c1.recv("SYSTEM_TIME", 2)
-        world.freeze(1)
+        parse_fault("freeze:1").apply(world)  # as typed in the simulator's console
         frozen_world_s = world.sim_time_s
         c1.drain()
         c1.send(c1.mav.command_long_encode(1, 1, mav.MAV_CMD_REQUEST_MESSAGE, 0,
@@ -112,7 +123,7 @@ async def test_a_frozen_vehicle_is_silent_its_clock_stands_and_it_goes_on_after_
         assert world.sim_time_s - frozen_world_s >= 9.0
         assert c1.queue.empty()  # nothing at all, not even the answer to its command
         await c2.recv("SYSTEM_TIME", 1)  # the other vehicle goes on
-        world.thaw(1)
+        parse_fault("thaw:1").apply(world)
         ack = await c1.recv("COMMAND_ACK", 2)  # what it was sent meanwhile is read now
         assert ack.command == mav.MAV_CMD_REQUEST_MESSAGE
         after = await c1.recv("SYSTEM_TIME", 2)
