@@ -10,6 +10,8 @@
   (:class:`ClockSteps`), so it is lost within ``link_timeout_s`` of the last message as long
   as the clock does not step further than that (at most ``MAX_LINK_LOOKAHEAD_S``: a longer
   step is the station itself starved, see docs/reliability.md).
+* A UAV whose simulator process is known to have exited (:func:`process_exited`: the real-SITL
+  launcher said so) is lost at the next tick, without waiting out the timeout, and for good.
 * A UAV whose launch fails (arm or take-off refused, or timed out) is launched again after a
   back-off in mission time, at most ``MAX_LAUNCH_RETRIES`` times; then it is left out of the team
   (``standby`` on the ground, or sent home if it is in the air) so the others form without it.
@@ -70,7 +72,7 @@ def check_links(m: Mission) -> None:
         # back only once it was heard from (not when the lookahead shrinks)
         stale = silent + ahead_s > timeout + _LINK_EPS_S
         fresh = silent + MAX_LINK_LOOKAHEAD_S <= timeout
-        said_down = uav.tel is not None and not uav.tel.link_ok
+        said_down = uav.exited or (uav.tel is not None and not uav.tel.link_ok)
         if (stale or said_down) and uav.link_ok:
             uav.link_ok = False
             m.emit(EventKind.LINK_LOST,
@@ -83,6 +85,12 @@ def check_links(m: Mission) -> None:
             m.emit(EventKind.LINK_RESTORED, f"{uav.uav_id}: link restored", uav_id=uav.uav_id)
             if uav.tel is not None and uav.tel.in_air:
                 m._set_role(uav, UavRole.RETURNING, "link restored, rejoining the convoy")
+
+
+def process_exited(m: Mission, uav_id: str) -> None:
+    """The UAV's own process is gone (SIGKILL, a crash): its link is lost at the next tick."""
+    if uav_id in m.uavs:
+        m.uavs[uav_id].exited = True
 
 
 def check_fuel(m: Mission) -> None:

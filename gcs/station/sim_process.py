@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING
 
 from gcs.errors import SimulatorError
 from gcs.scenario import Scenario
+from gcs.station import safety
 from gcs.station.state import EventKind
 
 if TYPE_CHECKING:
@@ -134,8 +135,9 @@ class SimulatorReport:
             vid = self.vehicle_ids.get(ex.sysid, f"sysid {ex.sysid}")
             m.emit(EventKind.VEHICLE_ERROR,
                    f"{vid}: its simulator process exited ({ex.how}); it is a crashed vehicle "
-                   f"(its link will be lost). {ex.line}",
+                   f"(its link is lost). {ex.line}",
                    vehicle_id=vid, command=None, retry=False, exited=ex.how)
+            safety.process_exited(m, vid)
         self._exits_told = len(self.sim.exits)
         if self.sim.gone is not None and not self._gone_told:
             self._gone_told = True

@@ -64,6 +64,15 @@ class Link:
         self.seen += got
         return got
 
+    def catch_up(self) -> None:
+        """Read what is already waiting, without waiting: ``boot_ms`` is then the vehicle's
+        clock now (within a message period)."""
+        while (msg := self.conn.recv_match(blocking=False)) is not None:
+            if msg.get_type() != "BAD_DATA":
+                if getattr(msg, "time_boot_ms", 0):
+                    self.boot_ms = max(self.boot_ms, int(msg.time_boot_ms))
+                self.seen.append(msg)
+
     def wait(self, kind: str, wall_s: float, cond: Any = None) -> Any:
         deadline = time.monotonic() + wall_s
         while time.monotonic() < deadline:
@@ -123,13 +132,15 @@ def _read_params(b: Link, names: list[str]) -> dict[str, float | None]:
     return got
 
 
-def _set_params(b: Link, params: dict[str, float]) -> list[str]:
+def _set_params(b: Link, params: dict[str, float], a: Link) -> list[str]:
+    """PARAM_SET on ``b`` (SERIAL1), each until confirmed; ``a`` (SERIAL0) is kept read."""
     confirmed = []
     for name, value in params.items():
         for _ in range(3):
             b.conn.mav.param_set_send(1, 1, name.encode(), float(value),
                                       mav.MAV_PARAM_TYPE_REAL32)
             got = b.wait("PARAM_VALUE", 2.0, lambda m, n=name: m.param_id == n)
+            a.catch_up()
             if got is not None and abs(got.param_value - value) < 1e-3:
                 confirmed.append(name)
                 break
@@ -145,10 +156,9 @@ def probe(backend: str, case: str) -> dict[str, Any]:
             b = Link(port + 2, 250)  # a second ground station on SERIAL1
             b.wait("HEARTBEAT", 10.0)
             defaults = _read_params(b, [*PARAMS[case], *DEFAULTS_READ])
-            confirmed = _set_params(b, PARAMS[case])
-            a.pump(0.01)
-            t0_ms = a.boot_ms
             start = len(a.seen)
+            confirmed = _set_params(b, PARAMS[case], a)
+            t0_ms = a.boot_ms  # when the last parameter was confirmed, on the vehicle's clock
             while a.boot_ms - t0_ms < AFTER_S * 1000 and sim.poll() is None:
                 a.pump(0.2)
             return {"backend": backend, "case": case, "defaults": defaults,

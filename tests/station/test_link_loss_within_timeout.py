@@ -131,3 +131,34 @@ def test_clock_steps_bounds() -> None:
     for k in range(CLOCK_STEP_WINDOW):
         steps.tick(10.35 + PERIOD_S * (k + 1))
     assert steps.next_step_s == pytest.approx(PERIOD_S)  # forgotten after the window
+
+
+def test_a_vehicle_whose_process_exited_is_lost_at_once_and_for_good() -> None:
+    """The real-SITL launcher says ``copter sysid 2: exited (killed by SIGKILL)``: uav-2 is lost
+    in the next tick (not 3 s after its last message), and a late message does not bring it
+    back (its process is gone)."""
+    from types import SimpleNamespace
+
+    from gcs.station.sim_process import SimulatorReport, VehicleExit
+
+    m = started()
+    sim = SimpleNamespace(exits=[], gone=None)
+    report = SimulatorReport(sim, {1: "uav-1", 2: "uav-2"})  # type: ignore[arg-type]
+    lost: list[tuple[float, float]] = []
+    t = 0.0
+    for k in range(60):
+        t += PERIOD_S
+        m.on_telemetry(tel("uav-1", t))
+        m.on_telemetry(tel("rover-1", t, VehicleKind.ROVER))
+        if k < 50 or k == 55:  # its last message at 5.0 s; one more, late, at 5.6 s
+            m.on_telemetry(tel("uav-2", t))
+        if k == 51:
+            sim.exits.append(VehicleExit(2, "killed by SIGKILL", "copter sysid 2: exited"))
+        m.tick(t)
+        report(m, t)
+        lost += [(e.time_s, e.data["silent_s"]) for e in m.drain().events
+                 if e.kind in (EventKind.LINK_LOST, EventKind.LINK_RESTORED)
+                 and e.data["uav_id"] == "uav-2"]
+    ((at, silent),) = lost  # lost once, never restored
+    assert at == pytest.approx(5.3) and silent == pytest.approx(0.3)
+    assert m.uavs["uav-2"].role.value == "lost"
