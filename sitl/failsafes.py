@@ -6,14 +6,14 @@ a time:
 
 * **Battery** (``AP_BattMonitor``): ``SIM_BATT_VOLTAGE`` is the simulated pack's full voltage
   (the built-in copter's pack is 4S, 16.8 V; real SITL's default is 12.6 V); the reported
-  voltage follows it :data:`BATT_VOLTAGE_FOLLOWS_S` after it is set.  Below ``BATT_LOW_VOLT``
-  (when > 0) without a break for ``BATT_LOW_TIMER`` seconds: ``Battery 1 is low 9.50V used
+  voltage follows it at once.  Below ``BATT_LOW_VOLT`` (when > 0) without a break for
+  ``BATT_LOW_TIMER`` seconds: ``Battery 1 is low 9.50V used
   142 mAh``, ``Battery Failsafe``, and what ``BATT_FS_LOW_ACT`` says (the behaviour's
   ``battery_actions``: copter 1 LAND, 2 RTL, 3 SMART_RTL; 0, the default: nothing); below
   ``BATT_CRT_VOLT`` likewise, ``critical`` and ``BATT_FS_CRT_ACT``.  A failsafe only rises (low,
   then critical), never clears in flight, and acts only while armed.
-* **GPS lost** (``SIM_GPS1_ENABLE = 0``): GPS_RAW_INT says no fix after :data:`GPS_FIX_LOST_S`;
-  the EKF dead-reckons for :data:`DEAD_RECKONING_S`, then has no position (GUIDED and the other
+* **GPS lost** (``SIM_GPS1_ENABLE = 0``): GPS_RAW_INT says no fix at once; the EKF
+  dead-reckons for :data:`DEAD_RECKONING_S`, then has no position (GUIDED and the other
   position modes are refused).  The copter's EKF check (``FS_EKF_THRESH`` > 0, armed, in a
   mode that needs a position) fails for :data:`EKF_CHECK_S`: ``EKF variance``, then
   ``FS_EKF_ACTION`` (1 or 3: LAND, 2: ALT_HOLD) and ``EKF Failsafe: changed to LAND Mode``.
@@ -35,13 +35,10 @@ from sitl.params import INT8, REAL32, ParamDef
 if TYPE_CHECKING:
     from sitl.vehicle import SimVehicle
 
-# measured on real ArduCopter 4.7 SITL, hovering in GUIDED (failsafe_probe, 2 runs each):
-GPS_FIX_LOST_S = 1.5  # GPS_RAW_INT says no fix 1.5 s after SIM_GPS1_ENABLE = 0 (1.25-1.5)
-DEAD_RECKONING_S = 8.0  # the EKF's position is gone then (the failsafe came at 9.0 s, twice)
+# measured on real ArduCopter 4.7 SITL, hovering in GUIDED (failsafe_probe, 2 runs each, 0.25 s
+# resolution): no GPS fix at once, the EKF failsafe 7.5-7.75 s after SIM_GPS1_ENABLE = 0
+DEAD_RECKONING_S = 6.75  # the EKF's position is gone then
 EKF_CHECK_S = 1.0  # ArduCopter's ekf_check: 10 failed checks at 10 Hz
-# the pack reads the new SIM_BATT_VOLTAGE 2.0-2.25 s after it is set (the low-battery failsafe
-# then came BATT_LOW_TIMER later: 4.0-5.0 s after the parameter with BATT_LOW_TIMER = 2)
-BATT_VOLTAGE_FOLLOWS_S = 2.0
 NONE, LOW, CRITICAL = 0, 1, 2
 
 
@@ -67,16 +64,10 @@ class Failsafes:
         self.gps_off_since_s: float | None = None
         self._ekf_bad_since_s: float | None = None
         self.ekf_failsafe = False
-        self.pending_full_v: tuple[float, float] | None = None  # SIM_BATT_VOLTAGE, set when
-        self._now_s = 0.0
-
-    def battery_voltage_set(self, full_v: float, now_s: float) -> None:
-        self.pending_full_v = (full_v, now_s)
 
     @property
     def gps_ok(self) -> bool:
-        return self.gps_off_since_s is None or self._now_s - self.gps_off_since_s < \
-            GPS_FIX_LOST_S
+        return self.gps_off_since_s is None
 
     def position_lost(self, now_s: float) -> bool:
         """The EKF has no position any more (the GPS off for longer than it dead-reckons)."""
@@ -84,10 +75,7 @@ class Failsafes:
             DEAD_RECKONING_S
 
     def step(self, v: SimVehicle) -> None:
-        now_s = self._now_s = v.now_s
-        if self.pending_full_v is not None and \
-                now_s - self.pending_full_v[1] >= BATT_VOLTAGE_FOLLOWS_S:
-            v.battery.full_v, self.pending_full_v = self.pending_full_v[0], None
+        now_s = v.now_s
         gps_on = v.params["SIM_GPS1_ENABLE"] != 0
         if not gps_on and self.gps_off_since_s is None:
             self.gps_off_since_s = now_s

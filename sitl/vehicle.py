@@ -306,7 +306,7 @@ class SimVehicle:
         if name == "SIM_BATT_VOLTAGE":
             if value <= 0:
                 raise ValueError("SIM_BATT_VOLTAGE must be positive")
-            self.failsafes.battery_voltage_set(value, self.now_s)
+            self.battery.full_v = value
         self.phys = self.behaviour.physics_from_params(self.phys, self.params)
 
     # -- receiving ----------------------------------------------------------------------------

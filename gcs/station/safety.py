@@ -36,7 +36,7 @@ if TYPE_CHECKING:
 _NOT_FLYING = (UavRole.STANDBY, UavRole.RETURNING_TO_LAUNCH)
 MAX_LAUNCH_RETRIES = 3
 LAUNCH_BACKOFF_S = 2.0  # mission seconds before the first retry; doubled for each further one
-CLOCK_STEP_WINDOW = 20  # ticks over which the mission clock's largest step is kept
+CLOCK_STEP_WINDOW = 50  # ticks (5 s at 10 Hz) over which the clock's largest step is kept
 MAX_LINK_LOOKAHEAD_S = 0.5  # never declare a link lost more than this before its timeout
 _LINK_EPS_S = 1e-6  # float rounding of the clock's sums
 

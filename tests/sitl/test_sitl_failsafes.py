@@ -13,7 +13,7 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
-from sitl.failsafes import BATT_VOLTAGE_FOLLOWS_S, DEAD_RECKONING_S, EKF_CHECK_S, GPS_FIX_LOST_S
+from sitl.failsafes import DEAD_RECKONING_S, EKF_CHECK_S
 from sitl.faults import parse_fault
 from sitl.spec import parse_vehicles
 from tests.sitl.sim_support import MavClient, running_world
@@ -56,17 +56,14 @@ async def test_low_battery_voltage_runs_the_battery_failsafe_after_its_timer() -
             assert (await _set(c, name, value)).param_value == value
         assert (await _set(c, "SIM_BATT_VOLTAGE", 9.5)).param_value == pytest.approx(9.5)
         set_at = _boot_s(c)
-        status = await c.recv("SYS_STATUS", 2, lambda m: m.voltage_battery < 9500)
-        reads_at = _boot_s(c)  # the pack reads below the low voltage, a little later
-        assert BATT_VOLTAGE_FOLLOWS_S <= reads_at - set_at <= BATT_VOLTAGE_FOLLOWS_S + 0.5
-        assert status.voltage_battery > 9000
+        status = await c.recv("SYS_STATUS", 2)
+        assert 9000 < status.voltage_battery < 9500  # the pack reads below the low voltage
         text = await c.recv("STATUSTEXT", 5, lambda m: "Battery 1 is low" in m.text)
         assert text.severity == mav.MAV_SEVERITY_WARNING
         low_at = _boot_s(c)
-        # BATT_LOW_TIMER after it reads low, in the vehicle's clock, give or take the 4 Hz
-        # stream's 0.25 s it was seen by (real: 4.0-5.0 s after the parameter in all)
-        assert 2.0 - 0.25 <= low_at - reads_at <= 2.0 + 0.5
-        assert 4.0 - 0.25 <= low_at - set_at <= 5.0
+        # BATT_LOW_TIMER later, in the vehicle's clock, give or take the 4 Hz stream's 0.25 s
+        # (real ArduCopter: 1.75 s after the confirmation was seen, twice)
+        assert 2.0 - 0.25 <= low_at - set_at <= 2.0 + 0.5
         said = await c.recv("STATUSTEXT", 2)
         assert said.text == "Battery Failsafe"
         await c.recv("HEARTBEAT", 2, lambda m: m.custom_mode == RTL)  # BATT_FS_LOW_ACT = 2
@@ -87,12 +84,13 @@ async def test_gps_off_loses_the_position_and_the_ekf_failsafe_lands() -> None:
         assert off.param_value == 0
         off_at = _boot_s(c)
         await c.recv("GPS_RAW_INT", 2, lambda m: m.fix_type < mav.GPS_FIX_TYPE_2D_FIX)
-        assert GPS_FIX_LOST_S <= _boot_s(c) - off_at <= GPS_FIX_LOST_S + 0.5  # real: 1.5 s
+        assert _boot_s(c) - off_at <= 0.5  # no fix at once (real: within 0.25 s)
         assert (await c.recv("HEARTBEAT", 2)).custom_mode == GUIDED  # dead-reckoning still
         await c.recv("STATUSTEXT", 20, lambda m: m.text == "EKF variance")
         failsafe_at = _boot_s(c)
-        assert DEAD_RECKONING_S + EKF_CHECK_S <= failsafe_at - off_at \
-            <= DEAD_RECKONING_S + EKF_CHECK_S + 0.5  # real ArduCopter: 9.0 s, twice
+        # (the time it was switched off is seen by a 4 Hz stream: up to 0.25 s late)
+        assert DEAD_RECKONING_S + EKF_CHECK_S - 0.25 <= failsafe_at - off_at \
+            <= DEAD_RECKONING_S + EKF_CHECK_S + 0.5  # real ArduCopter: 7.5 and 7.75 s
         said = await c.recv("STATUSTEXT", 2, lambda m: "EKF Failsafe" in m.text)
         assert said.text == "EKF Failsafe: changed to LAND Mode"
         await c.recv("HEARTBEAT", 2, lambda m: m.custom_mode == LAND)
