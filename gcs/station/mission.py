@@ -80,6 +80,7 @@ class UavRecord:
     inspect_until_s: float | None = None
     link_ok: bool = True
     last_seen_s: float | None = None
+    exited: bool = False  # its simulator process exited (the launcher said so): lost for good
     launch_failures: int = 0
     launch_retry_at_s: float | None = None  # mission time of the next Launch after a failure
     dash_carrot: tuple[float, float, float] | None = None  # guidance: x, y, time
@@ -112,6 +113,7 @@ class Mission:
         self.resuming = False  # set by gcs.station.resume until the fleet has reported
         self.takeovers = takeover.TakeoverWatch(config.uav_kind)  # modes changed from outside
         self.plane = PlaneState()  # planes: limits, radius trims (gcs.station.plane_guidance)
+        self.clock_steps = safety.ClockSteps(1.0 / config.guidance_rate_hz)  # for link checks
 
     # ---- plumbing ----------------------------------------------------------------------------
 
@@ -199,6 +201,7 @@ class Mission:
 
     def tick(self, now_s: float) -> None:
         self.time_s = max(self.time_s, now_s)
+        self.clock_steps.tick(self.time_s)
         self._integrate_fuel()
         safety.check_links(self)
         takeover.check(self)
