@@ -31,6 +31,7 @@ nav:
       - Forwarding, takeover, telemetry logs: forwarding.md
       - Scenarios and gcs run: scenarios.md
       - Fixed-wing teams (ArduPlane): fixed-wing.md
+      - Plane dispatch times: plane-dispatch-times.md
   - The planner: planner.md
   - Simulators:
       - The built-in simulator against ArduPilot: simulator.md

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import statistics
 import subprocess
 import sys
 from pathlib import Path
@@ -27,8 +28,13 @@ COPTER_SCENARIOS = sorted(p.stem for p in SCENARIOS.glob("*.toml")
                           if load_scenario(p).fleet.uav_kind == "copter")
 SPEEDUPS = (10.0, 4.0)  # the second only when the loop did not keep up at the first
 COVERAGE_TOLERANCE = 0.03
+# figure14's 16 dispatches make one flight's coverage vary from run to run on either backend
+# (measured on a quiet machine, session 5: real 0.638-0.661, sd 0.008 over 5 runs; built-in
+# 0.647-0.668, sd 0.010 over 4), so its coverage is the mean of two flights per backend (the
+# comparison's own spread then 0.009 instead of 0.013); the others have at most two dispatches.
+FLIGHTS = {"figure14": 2}
 
-pytestmark = [pytest.mark.e2e, pytest.mark.timeout(600)]
+pytestmark = [pytest.mark.e2e, pytest.mark.timeout(1200)]
 
 
 def _require_real_sitl() -> None:
@@ -72,17 +78,22 @@ def test_real_sitl_flies_the_scenario_as_the_builtin_simulator_does(
     scenario: str, tmp_path: Path
 ) -> None:
     _require_real_sitl()
-    real = fly(scenario, "ardupilot", tmp_path / "ardupilot")
-    builtin = fly(scenario, "builtin", tmp_path / "builtin")
-    both = f"ardupilot {_outcome(real)}\nbuiltin   {_outcome(builtin)}"
-    assert real["backend"] == "ardupilot" and builtin["backend"] == "builtin"
-    assert abs(real["coverage_fraction"] - builtin["coverage_fraction"]) <= COVERAGE_TOLERANCE, \
-        both
-    for key in ("threats_total", "threats_cleared", "threats_persistent", "phase"):
-        assert real[key] == builtin[key], f"{key} differs\n{both}"
-    assert real["threats_open"] == 0 and builtin["threats_open"] == 0, both
-    for s in (real, builtin):
-        if s["min_keep_out_clearance_m"] is not None:  # a persistent threat: keep-out respected
-            assert s["min_keep_out_clearance_m"] >= 0.0, both
-    # Both flew the whole mission on the vehicles' clock, not a truncated one.
-    assert real["sim_duration_s"] > 0.5 * builtin["sim_duration_s"], both
+    reals, builtins = [], []
+    for k in range(FLIGHTS.get(scenario, 1)):  # alternating, so that both see the same machine
+        reals.append(fly(scenario, "ardupilot", tmp_path / f"ardupilot-{k}"))
+        builtins.append(fly(scenario, "builtin", tmp_path / f"builtin-{k}"))
+    both = "\n".join([f"ardupilot {_outcome(s)}" for s in reals]
+                     + [f"builtin   {_outcome(s)}" for s in builtins])
+    coverage_real = statistics.fmean(s["coverage_fraction"] for s in reals)
+    coverage_builtin = statistics.fmean(s["coverage_fraction"] for s in builtins)
+    assert abs(coverage_real - coverage_builtin) <= COVERAGE_TOLERANCE, both
+    for real, builtin in zip(reals, builtins, strict=True):
+        assert real["backend"] == "ardupilot" and builtin["backend"] == "builtin"
+        for key in ("threats_total", "threats_cleared", "threats_persistent", "phase"):
+            assert real[key] == builtin[key], f"{key} differs\n{both}"
+        assert real["threats_open"] == 0 and builtin["threats_open"] == 0, both
+        for s in (real, builtin):
+            if s["min_keep_out_clearance_m"] is not None:  # a persistent threat: keep-out kept
+                assert s["min_keep_out_clearance_m"] >= 0.0, both
+        # Both flew the whole mission on the vehicles' clock, not a truncated one.
+        assert real["sim_duration_s"] > 0.5 * builtin["sim_duration_s"], both
