@@ -137,7 +137,8 @@ def _shaped_accel(p: CopterParams, s: State, t: PosVelTarget, dt_s: float
     if demand > accel_max:
         ae_d, an_d = ae_d * accel_max / demand, an_d * accel_max / demand
     if t.ae_m_s2 or t.an_m_s2:  # the target's own acceleration, fed forward (total limited)
-        ae_d, an_d = ae_d + t.ae_m_s2, an_d + t.an_m_s2
+        share = p.accel_ff_share
+        ae_d, an_d = ae_d + share * t.ae_m_s2, an_d + share * t.an_m_s2
         demand = math.hypot(ae_d, an_d)
         if demand > accel_max:
             ae_d, an_d = ae_d * accel_max / demand, an_d * accel_max / demand

@@ -58,6 +58,11 @@ class CopterParams:
     # velocity target: fitted to real ArduCopter 4.7 SITL by bench.bench_copter_tracking (it
     # also sets the shaping's gains, jerk / accel, as ArduPilot's position controller does).
     jerk_xy_m_s3: float = 2.5
+    # The share of a target's acceleration feed-forward the copter realises: real ArduCopter 4.7
+    # SITL settles 0.43 m outside a 30 m circle flown at 6 m/s with the centripetal acceleration
+    # fed forward and 1.11 m outside without it (bench.bench_copter_tracking); the linear model's
+    # offset scales with the part not fed forward, so 1 - 0.43 / 1.11.
+    accel_ff_share: float = 0.6
     # energy (see the module docstring)
     mass_kg: float = 1.5
     base_power_w: float = 5.0  # avionics, always on

@@ -22,13 +22,16 @@ from gcs.geo import EnuPoint
 from gcs.planner.route import intercept_times_s
 from gcs.station import plane_guidance
 from gcs.station.actions import Follow
-from gcs.station.state import EventKind, UavRole
+from gcs.station.state import EventKind, ProtectionMode, UavRole
 from gcs.vehicles.base import LoiterSetpoint, PositionVelocitySetpoint, VehicleKind
 
 if TYPE_CHECKING:
     from gcs.station.mission import Mission, UavRecord
 
 BRAKE_ACCEL_M_S2 = 2.0  # planned braking for the approach to a point
+# A copter's braking builds up at a limited jerk (ArduCopter 4.7 SITL: ~2.5 m/s^3, measured by
+# bench.bench_copter_tracking): until it reaches BRAKE_ACCEL it keeps almost its speed.
+BRAKE_JERK_M_S3 = 2.5
 CARROT_STALE_S = 1.0  # a dash carrot not moved for this long starts again at the UAV
 CARROT_SLACK_M = 6.0  # ... as does one this much further from the UAV than its lead
 CLAMP_WARN_EVERY_S = 10.0
@@ -101,7 +104,14 @@ def setpoint_for(m: Mission, uav: UavRecord) -> PositionVelocitySetpoint | None:
         ref = m.protection.reference(m, uav.uav_id)
         if ref is None:
             return None
-        return PositionVelocitySetpoint(ref[0], ref[1], ref[2])
+        # On a static protection orbit the arc's centripetal acceleration is fed forward: real
+        # ArduCopter then flies 0.43 m outside the 30 m orbit instead of 1.11 m (the orbit's
+        # radius R is what the team's coverage rests on).  On the moving convoy's alternating
+        # arcs it is not: flown on real ArduCopter it left figure14's coverage where it was
+        # (0.638 / 0.648 against 0.638-0.661 without), so there is nothing to gain (session 5).
+        accel = (m.protection.reference_accel(m, uav.uav_id)
+                 if m.protection.mode == ProtectionMode.STATIC else (0.0, 0.0, 0.0))
+        return PositionVelocitySetpoint(ref[0], ref[1], ref[2], accel)
     if uav.role == UavRole.DISPATCHED and threat is not None:
         return dash_setpoint(uav, threat.position, cfg.dash_speed_m_s, m.time_s)
     if uav.role == UavRole.INSPECTING and threat is not None:
@@ -126,7 +136,8 @@ def send_setpoints(m: Mission) -> None:
         clamped = fence.clamp(sp.position)
         vx, vy, _vz = sp.velocity_enu_m_s
         speed = math.hypot(vx, vy)
-        lead_s = speed / (2.0 * BRAKE_ACCEL_M_S2)  # where it would stop if it braked now
+        # where it would stop if it braked now: the jerk-limited build-up, then the braking
+        lead_s = speed / (2.0 * BRAKE_ACCEL_M_S2) + BRAKE_ACCEL_M_S2 / BRAKE_JERK_M_S3
         stop = EnuPoint(sp.position.x_m + vx * lead_s, sp.position.y_m + vy * lead_s)
         braking = not fence.contains(stop) and fence.contains(sp.position)
         if braking:

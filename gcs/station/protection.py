@@ -30,6 +30,9 @@ if TYPE_CHECKING:
     from gcs.station.mission import Mission
 
 Reference = tuple[EnuPoint, tuple[float, float, float], float]  # position, velocity, heading
+# The reference's acceleration is its velocity differenced over this half-width (s) either side:
+# the centripetal acceleration of an arc (v^2 / R), and a blend across a joint of two arcs.
+ACCEL_HALF_WIDTH_S = 0.05
 
 
 class ProtectionController:
@@ -41,6 +44,7 @@ class ProtectionController:
         self.epoch = 0
         self.team_needed = 0
         self._cache: tuple[float, ReferenceStates] | None = None
+        self._accel_cache: tuple[float, np.ndarray, np.ndarray] | None = None
 
     def minimum_team(self, mode: ProtectionMode) -> int:
         cfg = self.config
@@ -73,7 +77,7 @@ class ProtectionController:
             self.ids = [self.ids[k] for k in kept] + [u for u in escorts if u not in self.ids]
         self.mode = mode
         self.epoch += 1
-        self._cache = None
+        self._cache = self._accel_cache = None
         self.team_needed = self.minimum_team(mode)
         m.emit(EventKind.PROTECTION_REPLANNED,
                f"{mode.value} protection for {n} UAVs"
@@ -118,6 +122,12 @@ class ProtectionController:
     def _sample(self, m: Mission) -> ReferenceStates:
         if self._cache is not None and self._cache[0] == m.time_s:
             return self._cache[1]
+        refs = self._states(m, 0.0)
+        self._cache = (m.time_s, refs)
+        return refs
+
+    def _states(self, m: Mission, ahead_s: float) -> ReferenceStates:
+        """The references ``ahead_s`` from now, the convoy moved on at its present velocity."""
         s = self.schedule
         assert s is not None
         c = m.convoy.position
@@ -125,12 +135,27 @@ class ProtectionController:
             vx, vy = m.convoy.velocity
             phi = m.convoy.heading_rad
             speed = max(0.0, vx * math.cos(phi) + vy * math.sin(phi))
-            refs = s.reference(m.time_s, c.x_m, c.y_m, convoy_heading_rad=m.convoy.heading_rad,
-                               convoy_speed_m_s=speed)
-        else:
-            refs = s.reference(m.time_s, c.x_m, c.y_m)
-        self._cache = (m.time_s, refs)
-        return refs
+            return s.reference(m.time_s + ahead_s, c.x_m + vx * ahead_s, c.y_m + vy * ahead_s,
+                               convoy_heading_rad=phi, convoy_speed_m_s=speed)
+        return s.reference(m.time_s + ahead_s, c.x_m, c.y_m)
+
+    def reference_accel(self, m: Mission, uav_id: str) -> tuple[float, float, float]:
+        """The reference's horizontal acceleration (m/s^2, ENU), fed forward to a copter so that
+        it flies the arc instead of settling outside it (ArduCopter's position controller, as
+        the built-in copter's, otherwise lags a turning target: ~1 m on a 30 m arc at 6 m/s)."""
+        if self.schedule is None or uav_id not in self.ids:
+            return (0.0, 0.0, 0.0)
+        if self._accel_cache is None or self._accel_cache[0] != m.time_s:
+            h = ACCEL_HALF_WIDTH_S
+            after, before = self._states(m, h), self._states(m, -h)
+            ax = (after.vx_m_s - before.vx_m_s) / (2.0 * h)
+            ay = (after.vy_m_s - before.vy_m_s) / (2.0 * h)
+            self._accel_cache = (m.time_s, np.asarray(ax), np.asarray(ay))
+        k = self.ids.index(uav_id)
+        ax_k, ay_k = float(self._accel_cache[1][k]), float(self._accel_cache[2][k])
+        if not (math.isfinite(ax_k) and math.isfinite(ay_k)):
+            return (0.0, 0.0, 0.0)
+        return (ax_k, ay_k, 0.0)
 
     def reference(self, m: Mission, uav_id: str) -> Reference | None:
         if self.schedule is None or uav_id not in self.ids:

@@ -45,11 +45,13 @@ class Telemetry:
 
 @dataclass(frozen=True)
 class PositionVelocitySetpoint:
-    """Fly through ``position`` with feed-forward velocity (copters: offboard pos+vel)."""
+    """Fly through ``position`` with feed-forward velocity and acceleration (copters: offboard
+    pos+vel, +accel when it is not zero: the centripetal acceleration of an escort's arc)."""
 
     position: EnuPoint
     velocity_enu_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     heading_rad: float | None = None
+    accel_enu_m_s2: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,7 @@ from mavsdk.exceptions import MavsdkError
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.mavlink_direct import MavlinkDirect, MavlinkMessage
 from mavsdk.plugins.mission_raw import MissionItem, MissionRaw
-from mavsdk.plugins.offboard import Offboard, PositionNedYaw, VelocityNedYaw
+from mavsdk.plugins.offboard import AccelerationNed, Offboard, PositionNedYaw, VelocityNedYaw
 from mavsdk.plugins.param import Param, ParamError, ParamResult
 from mavsdk.plugins.telemetry import Telemetry as TelemetryPlugin
 
@@ -221,9 +221,15 @@ class MavsdkLink:
                                   "mode was changed from outside", vehicle=self._vehicle_id)
         # Storing and sending a setpoint does not wait for the vehicle: call it in place (a hop
         # through the pool costs more than the call and adds jitter at 10 Hz x many UAVs).
-        self.call_now("sending a setpoint", offboard.set_position_velocity_ned,
-                      PositionNedYaw(enu.y_m, enu.x_m, -enu.z_m, yaw_deg),
-                      VelocityNedYaw(vn, ve, -vu, yaw_deg))
+        ae, an, au = setpoint.accel_enu_m_s2
+        if ae or an or au:
+            self.call_now("sending a setpoint", offboard.set_position_velocity_acceleration_ned,
+                          PositionNedYaw(enu.y_m, enu.x_m, -enu.z_m, yaw_deg),
+                          VelocityNedYaw(vn, ve, -vu, yaw_deg), AccelerationNed(an, ae, -au))
+        else:
+            self.call_now("sending a setpoint", offboard.set_position_velocity_ned,
+                          PositionNedYaw(enu.y_m, enu.x_m, -enu.z_m, yaw_deg),
+                          VelocityNedYaw(vn, ve, -vu, yaw_deg))
         if not (self.offboard_started and in_guided) and self._offboard_start is None:
             # Starting offboard waits for the vehicle's answer: do it beside the setpoints (one
             # start at a time) so that a setpoint never waits, and a station can send every

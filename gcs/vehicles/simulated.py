@@ -215,7 +215,8 @@ class SimulatedVehicle:
         if isinstance(setpoint, PositionVelocitySetpoint):
             x, y, z = self._local(setpoint.position)
             ve, vn, vu = setpoint.velocity_enu_m_s
-            self.target = physics.PosVelTarget(x, y, z, ve, vn, vu, setpoint.heading_rad)
+            ae, an, _au = setpoint.accel_enu_m_s2
+            self.target = physics.PosVelTarget(x, y, z, ve, vn, vu, setpoint.heading_rad, ae, an)
         elif isinstance(setpoint, LoiterSetpoint):
             x, y, z = self._local(setpoint.center)
             self.target = physics.Loiter(

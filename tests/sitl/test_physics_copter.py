@@ -157,7 +157,7 @@ def test_posvel_tracks_a_point_moving_on_a_circle_at_5_m_s(dt_s: float) -> None:
 
 
 @pytest.mark.parametrize("dt_s", [0.01, 0.02, 0.1])
-def test_posvel_with_the_centripetal_acceleration_fed_forward_flies_the_circle(
+def test_posvel_with_the_centripetal_acceleration_fed_forward_flies_closer_to_the_circle(
         dt_s: float) -> None:
     radius_m, speed_m_s = 40.0, 5.0
     omega = speed_m_s / radius_m
@@ -177,8 +177,15 @@ def test_posvel_with_the_centripetal_acceleration_fed_forward_flies_the_circle(
         ref = reference(t_s + dt_s)
         errors.append(math.dist((state.x_m, state.y_m, state.alt_m),
                                 (ref.x_m, ref.y_m, ref.alt_m)))
-    # no offset left: only a fraction of the sample-and-hold lag v dt
-    assert max(errors[round(30.0 / dt_s):]) < 0.01 + 0.25 * speed_m_s * dt_s
+    # The part of the acceleration realised no longer pulls it outside: what is left is the
+    # closed-form offset of the rest (as on real ArduCopter), plus a fraction of the
+    # sample-and-hold lag v dt.
+    k = PARAMS.jerk_xy_m_s3 / PARAMS.max_accel_m_s2
+    expected_m = (1.0 - PARAMS.accel_ff_share) * a_m_s2 / math.hypot(k * k - omega * omega,
+                                                                     k * omega)
+    settled = errors[round(30.0 / dt_s):]
+    slack_m = 0.01 + 0.25 * speed_m_s * dt_s
+    assert expected_m - slack_m < min(settled) <= max(settled) < expected_m + slack_m
 
 
 @pytest.mark.parametrize("clockwise", [True, False])

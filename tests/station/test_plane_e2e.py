@@ -95,7 +95,7 @@ def test_figure12_planes_clear_one_threat_and_replan_around_the_persistent(
     assert r["threats_cleared"] == 1 and r["threats_persistent"] == 1, r
     assert r["phase"] == "complete", r
     assert r["keep_out_clearance_m"] >= 0.0, r
-    assert r["dispatches"] == 2 and all(f is not None for _, _, f in r["ti_pairs"]), r
+    assert r["dispatches"] == 2 and all(f is not None for *_, f in r["ti_pairs"]), r
 
 
 # ---- real ArduPlane SITL ---------------------------------------------------------------------

@@ -125,13 +125,14 @@ async def test_copter_arms_takes_off_follows_setpoints_and_returns() -> None:
         # Velocity feed-forward: fly along y = 15 m eastward at 4 m/s.
         t0 = copter.latest.time_s
         samples = []
-        while copter.latest.time_s < t0 + 6.0:
+        while copter.latest.time_s < t0 + 14.0:
             dt = copter.latest.time_s - t0
             await copter.follow(PositionVelocitySetpoint(
                 EnuPoint(25.0 + 4.0 * dt, 15.0, 12.0), (4.0, 0.0, 0.0)))
             samples.append(copter.latest)
             await asyncio.sleep(0.1 / 3.0)
-        late = [s for s in samples if s.time_s > t0 + 3.0]
+        # after it has caught up with the point (jerk-limited, as ArduCopter: ~7 s from rest)
+        late = [s for s in samples if s.time_s > t0 + 10.0]
         assert statistics.median(s.velocity_enu_m_s[0] for s in late) == pytest.approx(4.0,
                                                                                        abs=0.5)
         assert max(abs(s.position.y_m - 15.0) for s in late) < 1.0
