@@ -123,15 +123,20 @@ def test_yaw_target_is_reached_at_the_yaw_rate_limit() -> None:
     assert reached == pytest.approx(1.5 / PARAMS.yaw_rate_rad_s, abs=2 * dt_s)
 
 
+@pytest.mark.parametrize("feed_forward", [False, True])
 @pytest.mark.parametrize("dt_s", [0.01, 0.02, 0.1])
-def test_posvel_tracks_a_point_moving_on_a_circle_at_5_m_s(dt_s: float) -> None:
+def test_posvel_tracks_a_point_moving_on_a_circle_at_5_m_s(dt_s: float, feed_forward: bool
+                                                           ) -> None:
     radius_m, speed_m_s = 40.0, 5.0
     omega = speed_m_s / radius_m
+    a_m_s2 = speed_m_s**2 / radius_m
+    a_ff = a_m_s2 if feed_forward else 0.0
 
     def reference(t_s: float) -> PosVelTarget:
         a = omega * t_s
-        return PosVelTarget(radius_m * math.cos(a), radius_m * math.sin(a), 30.0,
-                            -speed_m_s * math.sin(a), speed_m_s * math.cos(a), 0.0)
+        c, s = math.cos(a), math.sin(a)
+        return PosVelTarget(radius_m * c, radius_m * s, 30.0, -speed_m_s * s, speed_m_s * c,
+                            0.0, None, -a_ff * c, -a_ff * s)
 
     state = hovering(x_m=-10.0, y_m=15.0, alt_m=25.0)
     errors, radial = [], []
@@ -143,49 +148,17 @@ def test_posvel_tracks_a_point_moving_on_a_circle_at_5_m_s(dt_s: float) -> None:
                                 (ref.x_m, ref.y_m, ref.alt_m)))
         radial.append(math.hypot(state.x_m, state.y_m) - radius_m)
     settled = errors[round(30.0 / dt_s):]
-    # The feed-forward carries it; the position controller has no acceleration feed-forward,
-    # so it settles a constant distance from the point, outside the circle, as ArduCopter does
-    # (bench.bench_copter_tracking).  In the linear region, in the frame turning with the point:
-    # (k^2 - w^2) e + k w J e = a_ref  (k = jerk / accel, J a quarter turn), so
-    # |e| = (v^2 / R) / sqrt((k^2 - w^2)^2 + (k w)^2).
+    # The velocity feed-forward carries it; the acceleration the copter is not given (or, fed
+    # forward, does not realise: ArduCopter realises ~0.6 of it) leaves it a constant distance
+    # from the point, outside the circle (bench.bench_copter_tracking).  In the linear region,
+    # in the frame turning with the point: (k^2 - w^2) e + k w J e = a_missing  (k = jerk /
+    # accel, J a quarter turn), so |e| = a_missing / sqrt((k^2 - w^2)^2 + (k w)^2).
     k = PARAMS.jerk_xy_m_s3 / PARAMS.max_accel_m_s2
-    expected_m = (speed_m_s**2 / radius_m) / math.hypot(k * k - omega * omega, k * omega)
+    missing = a_m_s2 - PARAMS.accel_ff_share * a_ff
+    expected_m = missing / math.hypot(k * k - omega * omega, k * omega)
     slack_m = 0.01 + 0.25 * speed_m_s * dt_s  # a fraction of the sample-and-hold lag v dt
-    assert max(settled) < expected_m + slack_m
-    assert min(settled) > expected_m - slack_m
-    assert min(radial[round(30.0 / dt_s):]) > 0.0  # outside the circle
-
-
-@pytest.mark.parametrize("dt_s", [0.01, 0.02, 0.1])
-def test_posvel_with_the_centripetal_acceleration_fed_forward_flies_closer_to_the_circle(
-        dt_s: float) -> None:
-    radius_m, speed_m_s = 40.0, 5.0
-    omega = speed_m_s / radius_m
-    a_m_s2 = speed_m_s**2 / radius_m
-
-    def reference(t_s: float) -> PosVelTarget:
-        a = omega * t_s
-        c, s = math.cos(a), math.sin(a)
-        return PosVelTarget(radius_m * c, radius_m * s, 30.0, -speed_m_s * s, speed_m_s * c,
-                            0.0, None, -a_m_s2 * c, -a_m_s2 * s)
-
-    state = hovering(x_m=-10.0, y_m=15.0, alt_m=25.0)
-    errors = []
-    for i in range(round(80.0 / dt_s)):
-        t_s = i * dt_s
-        state = step(PARAMS, state, reference(t_s), dt_s)
-        ref = reference(t_s + dt_s)
-        errors.append(math.dist((state.x_m, state.y_m, state.alt_m),
-                                (ref.x_m, ref.y_m, ref.alt_m)))
-    # The part of the acceleration realised no longer pulls it outside: what is left is the
-    # closed-form offset of the rest (as on real ArduCopter), plus a fraction of the
-    # sample-and-hold lag v dt.
-    k = PARAMS.jerk_xy_m_s3 / PARAMS.max_accel_m_s2
-    expected_m = (1.0 - PARAMS.accel_ff_share) * a_m_s2 / math.hypot(k * k - omega * omega,
-                                                                     k * omega)
-    settled = errors[round(30.0 / dt_s):]
-    slack_m = 0.01 + 0.25 * speed_m_s * dt_s
     assert expected_m - slack_m < min(settled) <= max(settled) < expected_m + slack_m
+    assert min(radial[round(30.0 / dt_s):]) > 0.0  # outside the circle
 
 
 @pytest.mark.parametrize("clockwise", [True, False])
