@@ -125,6 +125,10 @@ class ConvoyPublic(BaseModel):
     route_length_m: float
     holding: bool
     arrived: bool
+    taken_over: list[str] = Field(
+        default_factory=list, description="rovers whose mode was changed from outside (their "
+        "driver, another ground station, a failsafe): not commanded until released with POST "
+        "/api/convoy/rovers/{rover_id}/release")
 
 
 class RoutePublic(BaseModel):

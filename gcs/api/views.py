@@ -256,7 +256,7 @@ def convoy_view(cv: ConvoyState, c: Coords, route: list[Coords], orig: list[Coor
         "cruise_speed_m_s": cv.cruise_speed_m_s, "route": _line(route),
         "original_route": _line(orig), "progress_m": round(cv.progress_m, 2),
         "route_length_m": round(cv.route_length_m, 2), "holding": cv.holding,
-        "arrived": cv.arrived,
+        "arrived": cv.arrived, "taken_over": list(cv.taken_over),
     }
 
 

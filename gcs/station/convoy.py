@@ -38,6 +38,7 @@ class ConvoyTracker:
         self.started = False
         self.holding = False
         self.arrived = False
+        self.taken_over: dict[str, str] = {}  # rover id -> the mode it was taken over in
         self.position = config.route[0]
         self.velocity = (0.0, 0.0)
         self.heading_rad = 0.0
@@ -179,6 +180,7 @@ class ConvoyTracker:
             cruise_speed_m_s=self.config.convoy_speed_m_s,
             holding=self.holding,
             arrived=self.arrived,
+            taken_over=tuple(sorted(self.taken_over)),
         )
 
 

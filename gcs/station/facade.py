@@ -145,6 +145,7 @@ class MissionFacade(Protocol):
 
     async def release_uav(self, uav_id: str) -> MissionSnapshot:
         """Give a UAV taken over from outside (``taken-over``, see :mod:`gcs.station.takeover`)
-        back to the station: it flies back to the convoy and rejoins.  ``InputError`` for an
-        unknown UAV or one that is not taken over."""
+        back to the station: it flies back to the convoy and rejoins; or a rover of the convoy
+        taken over: it is held or started on the rest of the route, as the convoy does.
+        ``InputError`` for an unknown vehicle or one that is not taken over."""
         ...

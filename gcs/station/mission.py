@@ -49,7 +49,7 @@ from gcs.station.state import (
     UavRole,
     UavState,
 )
-from gcs.vehicles.base import Telemetry
+from gcs.vehicles.base import Telemetry, VehicleKind
 
 log = logging.getLogger(__name__)
 
@@ -112,6 +112,7 @@ class Mission:
         self.uploads = RouteUploads()  # the route on the rovers (gcs.station.reroute)
         self.resuming = False  # set by gcs.station.resume until the fleet has reported
         self.takeovers = takeover.TakeoverWatch(config.uav_kind)  # modes changed from outside
+        self.rover_takeovers = takeover.TakeoverWatch(VehicleKind.ROVER)
         self.plane = PlaneState()  # planes: limits, radius trims (gcs.station.plane_guidance)
         self.clock_steps = safety.ClockSteps(1.0 / config.guidance_rate_hz)  # for link checks
 
@@ -143,6 +144,7 @@ class Mission:
             convoy_started=self.convoy.started,
             holding=self.convoy.holding,
             route_hold=self.uploads.holding,  # the station's own hold (F8), not the operator's
+            rovers_taken_over=dict(self.convoy.taken_over),  # until the operator releases them
             fuel_used_kg={u.uav_id: u.fuel_used_kg for u in self.uavs.values()},
             threat_counter=self._threat_counter,
             start_time_s=self.start_time_s,

@@ -38,6 +38,10 @@ def restore_mission(m: Mission, stored: StoredMission) -> None:
     m.convoy.started = bool(meta.get("convoy_started", False))
     m.convoy.holding = bool(meta.get("holding", False))
     m.uploads.resume_hold = m.convoy.holding and bool(meta.get("route_hold", False))
+    for rid, mode in dict(meta.get("rovers_taken_over", {})).items():
+        if rid in m.convoy.rover_ids:  # still somebody else's until the operator releases it
+            m.convoy.taken_over[rid] = str(mode)
+            m.rover_takeovers.taken_mode[rid] = str(mode)
     for uid, fuel in dict(meta.get("fuel_used_kg", {})).items():
         if uid in m.uavs:
             m.uavs[uid].fuel_used_kg = float(fuel)

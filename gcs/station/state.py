@@ -222,6 +222,7 @@ class ConvoyState:
     cruise_speed_m_s: float
     holding: bool  # the operator asked it to hold
     arrived: bool  # reached the last waypoint
+    taken_over: tuple[str, ...] = ()  # rovers whose mode was changed from outside (takeover)
 
     @property
     def speed_m_s(self) -> float:

@@ -186,6 +186,7 @@ class Station:
     async def _execute(self, vehicle: Vehicle, cmd: VehicleCommand) -> None:
         if takeover.blocks(self.mission, cmd):  # somebody else flies it until it is released
             log.debug("%s: taken over; %s not sent", vehicle.vehicle_id, type(cmd).__name__)
+            takeover.dropped(self.mission, cmd)
             return
         takeover.command_sent(self.mission, cmd)
         ok = False

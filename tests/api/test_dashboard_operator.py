@@ -380,7 +380,8 @@ def test_docs_render_every_route_offline_and_a_takeover_offers_release(
         tmp_path: Path, browser: Any, shots: Path) -> None:
     """/docs from the vendored Swagger UI 5; and (the pilot-takeover branch adds the field) a
     fleet entry with ``taken_over`` raises an alert with a "Release to station" button that
-    posts to ``/api/fleet/{id}/release``, while a snapshot without the field raises none."""
+    posts to ``/api/fleet/{id}/release``, while a snapshot without the field raises none; a rover in
+    the convoy's ``taken_over`` likewise, posting to ``/api/convoy/rovers/{id}/release``."""
     with running_server(tmp_path, speedup=5.0, env=FAST) as srv:
         problems: list[str] = []
         page = open_page(browser, srv, problems)
@@ -398,6 +399,17 @@ def test_docs_render_every_route_offline_and_a_takeover_offers_release(
         taken.locator("button", has_text="Release to station").click()
         page.wait_for_timeout(500)
         assert any(u.endswith(f"/api/fleet/{uid}/release") for u in posted), posted
+        rid = get(srv, "/api/convoy")["rover_ids"][0]
+        page.evaluate("""(rid) => {
+          const s = structuredClone(window.gcsState.snapshot);
+          s.convoy.taken_over = [rid];
+          window.gcsAlerts.fromSnapshot(s, (m, p) => fetch(p, {method: m}));
+        }""", rid)
+        rover = alert(page, f"takeover:{rid}")
+        assert "convoy rover" in rover.inner_text() and "taken over" in rover.inner_text()
+        rover.locator("button", has_text="Release to station").click()
+        page.wait_for_timeout(500)
+        assert any(u.endswith(f"/api/convoy/rovers/{rid}/release") for u in posted), posted
         assert not problems, problems
         schema = get(srv, "/openapi.json")
         assert schema["openapi"].startswith("3.1")

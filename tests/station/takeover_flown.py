@@ -3,9 +3,11 @@
 ``python -m tests.station.takeover_flown BACKEND SPEEDUP OUT`` flies three copters and a rover
 (``builtin`` simulator or real ``ardupilot`` SITL, which must run inside ``unshare -rn``), has a
 second ground station on the copter's own MAVLink port switch one escort to LOITER, releases it
-through the station once it was left alone for a while, and prints one JSON line of what was
-seen (the test asserts on it).  The second station watches the copter's heartbeats throughout:
-a mode the station took back by itself would show there.
+through the station once it was left alone for a while; then a second station on the rover's
+port switches the convoy's rover to HOLD (its driver stopping it) and the station releases it
+too.  It prints one JSON line of what was seen (the test asserts on it).  The second stations
+watch the vehicles' heartbeats throughout: a mode the station took back by itself would show
+there.
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ from gcs.station.state import EventKind, UavRole
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 LOITER = 5  # ArduCopter's mode number
 GUIDED = 4
+ROVER_HOLD, ROVER_AUTO = 4, 10  # ArduRover's
+ROVER_LEFT_ALONE_S = 10.0  # mission seconds the held rover must be left alone
 FORMED_BEFORE_TAKEOVER_S = 15.0  # mission seconds of escort before the pilot takes over
 LEFT_ALONE_S = 20.0  # mission seconds the station must leave it alone before it is released
 REJOIN_TIMEOUT_S = 120.0  # mission seconds for the released copter to rejoin
@@ -51,6 +55,8 @@ class SecondStation:
 
     url: str
     sysid: int
+    mode: int = LOITER  # what it switches the vehicle to
+    sticks: bool = True  # and then holds the RC sticks centred (a copter's pilot)
     modes: list[tuple[float, int]] = field(default_factory=list)  # (wall time, custom_mode)
     ack: tuple[float, int] | None = None  # (wall time, result) of its DO_SET_MODE
     _sticks: bool = False
@@ -73,9 +79,9 @@ class SecondStation:
                     last_hb = now
                 if self._send.is_set():
                     self._send.clear()
-                    self._sticks = True
+                    self._sticks = self.sticks
                     conn.mav.command_long_send(self.sysid, 1, mavutil.mavlink.MAV_CMD_DO_SET_MODE,
-                                               0, 1, LOITER, 0, 0, 0, 0, 0)
+                                               0, 1, self.mode, 0, 0, 0, 0, 0)
                 msg = conn.recv_match(type=["HEARTBEAT", "COMMAND_ACK"], blocking=True,
                                       timeout=0.05)
                 if msg is None or msg.get_srcSystem() != self.sysid or msg.get_srcComponent() != 1:
@@ -112,7 +118,7 @@ async def fly(backend: str, speedup: float, out: Path) -> dict[str, Any]:
         events = station.events(limit=1000)
         result["events"] = [{"kind": e.kind.value, "time_s": e.time_s, "data": e.data}
                             for e in events if e.kind in (
-                                EventKind.TAKEOVER, EventKind.RELEASED,
+                                EventKind.TAKEOVER, EventKind.RELEASED, EventKind.VEHICLE_ERROR,
                                 EventKind.PROTECTION_REPLANNED, EventKind.ROLE_CHANGED)]
         del m
     return result
@@ -181,6 +187,49 @@ async def _pilot(station: Any, ports: list[int], backend: str, clock: Any) -> di
         out["guided_again"] = True
         out["setpoints_after_release"] = station.setpoints_sent[victim] - sent_at_takeover
         await _until("team of three", lambda: sorted(m.protection.ids) == sorted(m.uavs), 60.0)
+    finally:
+        gcs2.stop()
+        thread.join(timeout=5.0)
+    out["rover"] = await _rover_takeover(station, ports, clock)
+    return out
+
+
+async def _rover_takeover(station: Any, ports: list[int], clock: Any) -> dict[str, Any]:
+    """The convoy's driver (a second station on the rover's SERIAL1) switches it to HOLD."""
+    m = station.mission
+    (rover,) = m.config.rover_ids
+    sysid = len(m.uavs) + 1  # the rover's system id follows the UAVs'
+    gcs2 = SecondStation(f"tcp:127.0.0.1:{ports[sysid - 1] + 2}", sysid, mode=ROVER_HOLD,
+                         sticks=False)
+    thread = threading.Thread(target=gcs2.run, name="second-gcs-rover", daemon=True)
+    thread.start()
+    out: dict[str, Any] = {"rover": rover, "driving_before": m.convoy.driving}
+    try:
+        await _until("rover heartbeat", lambda: bool(gcs2.modes), 30.0)
+        out["mode_before"] = gcs2.modes[-1][1]
+        gcs2.switch_to_loiter()
+        await _until("rover ack", lambda: gcs2.ack is not None, 10.0)
+        assert gcs2.ack is not None
+        ack_wall, out["ack_result"] = gcs2.ack
+        ack_mission_s = clock.now_s() - (time.monotonic() - ack_wall) * clock.speedup
+        await _until("rover takeover", lambda: rover in m.convoy.taken_over,
+                     max(5.0, 30.0 / clock.speedup))
+        taken = next(e for e in station.events(kind=EventKind.TAKEOVER, limit=10)
+                     if e.data.get("vehicle_id") == rover)
+        out["takeover_mission_s"] = taken.time_s - ack_mission_s
+        out["takeover_data"] = taken.data
+        out["snapshot_taken_over"] = list(station.mission.snapshot().convoy.taken_over)
+        taken_at = m.time_s
+        await _until("rover left alone", lambda: m.time_s - taken_at >= ROVER_LEFT_ALONE_S, 60.0)
+        out["modes_while_taken_over"] = sorted({mode for t, mode in gcs2.modes
+                                                if t > ack_wall + 2.0 / clock.speedup})
+        release_wall = time.monotonic()
+        await station.release_uav(rover)
+        await _until("rover driving", lambda: any(t > release_wall and mode == ROVER_AUTO
+                                                  for t, mode in gcs2.modes), 30.0)
+        out["auto_again_wall_s"] = next(t for t, mode in gcs2.modes
+                                        if t > release_wall and mode == ROVER_AUTO) - release_wall
+        out["taken_over_after_release"] = list(m.convoy.taken_over)
     finally:
         gcs2.stop()
         thread.join(timeout=5.0)

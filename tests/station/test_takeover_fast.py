@@ -8,16 +8,17 @@ operator releases it.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pytest
 
 from gcs.errors import InputError
 from gcs.geo import EnuPoint
-from gcs.station.actions import Follow, Launch, ReturnToLaunch
+from gcs.station.actions import Follow, Hold, Launch, ResumeMission, ReturnToLaunch, UploadMission
 from gcs.station.mission import Mission
 from gcs.station.scenario_run import build_fast_station, start_escort
-from gcs.station.state import EventKind, UavRole
+from gcs.station.state import CommandKind, EventKind, UavRole
 from gcs.station.takeover import TRANSITION_S, TakeoverWatch
 from gcs.vehicles.base import PositionVelocitySetpoint, VehicleKind
 
@@ -50,6 +51,27 @@ def test_the_watch_tells_the_stations_modes_from_outside_ones() -> None:
     plane = TakeoverWatch(VehicleKind.PLANE)
     plane.sent("p", Launch("p", 50.0), 0.0, "MANUAL")
     assert not plane.is_outside("p", "TAKEOFF", 5.0) and not plane.is_outside("p", "GUIDED", 9.0)
+
+
+def test_the_rover_watch_keeps_a_hold_through_a_refused_start_sent_on_stale_telemetry() -> None:
+    """A safety hold, then a route upload with a start that the rover refuses, both sent before
+    its telemetry showed the hold: the HOLD it then shows is the station's (the hold's), not a
+    driver's; a MANUAL after it is not."""
+    w = TakeoverWatch(VehicleKind.ROVER)
+    route = (EnuPoint(0.0, 0.0, 0.0), EnuPoint(100.0, 0.0, 0.0))
+    w.sent("r", UploadMission("r", route, 4.0, start=False), 0.0, "MANUAL")
+    assert not w.is_outside("r", "MANUAL", 30.0)  # a route on a parked rover asks for no mode
+    w.sent("r", ResumeMission("r"), 31.0, "MANUAL")
+    w.ended("r", ResumeMission("r"), 31.5)
+    assert not w.is_outside("r", "AUTO", 32.0)
+    w.sent("r", Hold("r"), 100.0, "AUTO")
+    w.ended("r", Hold("r"), 100.1)
+    start = UploadMission("r", route, 4.0, start=True)
+    w.sent("r", start, 100.1, "AUTO")  # telemetry still from before the hold
+    assert not w.is_outside("r", "AUTO", 100.15)
+    w.ended("r", start, 100.2, ok=False)
+    assert not w.is_outside("r", "HOLD", 100.3) and not w.is_outside("r", "HOLD", 120.0)
+    assert w.is_outside("r", "MANUAL", 120.0)
 
 
 async def test_a_uav_taken_over_mid_escort_is_left_alone_until_released(tmp_path: Path) -> None:
@@ -109,3 +131,63 @@ async def test_a_normal_run_has_no_takeover(tmp_path: Path) -> None:
     await run.station.run()
     kinds = {e.kind for e in run.station.events(limit=1000)}
     assert EventKind.INSPECTION_RESULT in kinds and EventKind.TAKEOVER not in kinds
+
+
+async def test_a_rover_taken_over_is_not_commanded_until_released(tmp_path: Path) -> None:
+    """The convoy's driver switches its rover to HOLD mid-route: the station must notice within
+    a second, send it nothing (no start, no route), keep the UAVs over the convoy, and put it back
+    on the route only when the operator releases it."""
+    run = build_fast_station(scenario_with("figure12"), tmp_path / "m.sqlite")
+    station = run.station
+    (rid,) = station.mission.config.rover_ids
+    rover = run.vehicles[rid]
+    log: dict[str, float] = {}
+    held_at: list[tuple[float, float]] = []
+
+    def driver(m: Mission, now: float) -> None:
+        c = m.convoy
+        if "switched" not in log and c.driving and c.progress_m > 150.0:
+            log["switched"] = now
+            rover.switch_mode_from_outside("HOLD")
+        if "switched" in log and "taken" not in log and rid in c.taken_over:
+            log["taken"] = now
+            assert m.snapshot().convoy.taken_over == (rid,)
+        if "taken" in log and "released" not in log:
+            assert rover.mode == "HOLD"  # the station did not start it again
+            s = rover.state
+            if not held_at and now - log["switched"] >= 5.0:  # it has braked to a stop
+                held_at.append((s.x_m, s.y_m))
+            if held_at:
+                assert math.hypot(s.x_m - held_at[0][0], s.y_m - held_at[0][1]) < 0.5
+            # the operator holds and resumes the convoy meanwhile: neither reaches the rover
+            if "hold" not in log and now - log["taken"] > 10.0:
+                log["hold"] = now
+                m.operator_command(CommandKind.HOLD_CONVOY)
+            if "resume" not in log and now - log["taken"] > 20.0:
+                log["resume"] = now
+                m.operator_command(CommandKind.RESUME_CONVOY)
+            if now - log["taken"] > 40.0:
+                log["released"] = now
+                m.release_uav(rid)
+        if "released" in log and rover.mode == "AUTO":
+            log.setdefault("driving_again", now)
+
+    station.hooks.append(driver)
+    await start_escort(station)
+    await station.run()
+    assert log["taken"] - log["switched"] <= 1.0
+    events = station.events(limit=1000)
+    (taken,) = [e for e in events if e.kind == EventKind.TAKEOVER]
+    assert taken.data == {"vehicle_id": rid, "mode": "HOLD", "role": "convoy"}
+    assert [e.data["vehicle_id"] for e in events if e.kind == EventKind.RELEASED] == [rid]
+    dropped = [e.data["command"] for e in events if e.kind == EventKind.VEHICLE_ERROR
+               and e.data.get("vehicle_id") == rid and "was not sent" in e.message]
+    assert dropped == ["Hold", "UploadMission"]
+    assert log["driving_again"] - log["released"] <= 2.0  # the release started it again
+    assert station.mission.convoy.arrived and not station.mission.convoy.taken_over
+    # the UAVs stayed with the convoy: no UAV left the team while the rover was held
+    assert not [e for e in events if e.kind == EventKind.ROLE_CHANGED
+                and log["taken"] <= e.time_s < log["released"]
+                and e.data["new"] in ("lost", "taken-over")]
+    with pytest.raises(InputError, match="not taken over"):
+        station.mission.release_uav(rid)

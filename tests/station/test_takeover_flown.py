@@ -3,7 +3,9 @@
 On the built-in simulator (in this process) and on real ArduPilot SITL (in a loopback-only
 network namespace): the station notices within a second, sends the copter nothing until it is
 released (its heartbeats, watched by the second station, stay LOITER), re-phases the team
-without it, and takes it back (GUIDED, rejoining the team of three) once released.
+without it, and takes it back (GUIDED, rejoining the team of three) once released.  Then the
+convoy's rover is switched to HOLD from a second station (its driver): noticed within a second,
+left in HOLD until released, driving its route (AUTO) again once released.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from .takeover_flown import LEFT_ALONE_S, fly
 
 pytestmark = [pytest.mark.e2e]
 LOITER = 5
+ROVER_HOLD, ROVER_AUTO = 4, 10
 REAL_BIN = os.environ.get("ARDUPILOT_SITL_BIN")
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -39,9 +42,9 @@ def _check(r: dict[str, Any]) -> None:
     assert r["modes_while_taken_over"] == [LOITER]  # and never switched back by the station
     assert r["fleet_role_while_taken_over"] == "taken-over"
     ev = r["events"]
-    (taken,) = [e for e in ev if e["kind"] == "takeover"]
+    (taken,) = [e for e in ev if e["kind"] == "takeover" and "uav_id" in e["data"]]
     assert taken["data"]["uav_id"] == victim and taken["data"]["mode"] == "LOITER"
-    (released,) = [e for e in ev if e["kind"] == "released"]
+    (released,) = [e for e in ev if e["kind"] == "released" and "uav_id" in e["data"]]
     assert released["time_s"] - taken["time_s"] >= LEFT_ALONE_S
     teams = [e["data"]["team"] for e in ev if e["kind"] == "protection-replanned"]
     before = [e["data"]["team"] for e in ev
@@ -54,6 +57,15 @@ def _check(r: dict[str, Any]) -> None:
     assert during and all(victim not in t and len(t) == 2 for t in during)  # re-phased
     assert after and victim in after[-1] and len(after[-1]) == 3  # rejoined
     assert r["guided_again"] and r["setpoints_after_release"] > 0
+    rv = r["rover"]
+    assert rv["driving_before"] and rv["mode_before"] == ROVER_AUTO, rv
+    assert rv["ack_result"] == 0 and rv["takeover_mission_s"] <= 1.0, rv
+    assert rv["takeover_data"] == {"vehicle_id": rv["rover"], "mode": "HOLD", "role": "convoy"}
+    assert rv["snapshot_taken_over"] == [rv["rover"]]
+    assert rv["modes_while_taken_over"] == [ROVER_HOLD], rv  # the station did not restart it
+    assert rv["auto_again_wall_s"] < 10.0 and rv["taken_over_after_release"] == [], rv
+    assert [e["data"]["vehicle_id"] for e in ev
+            if e["kind"] == "released" and "vehicle_id" in e["data"]] == [rv["rover"]]
 
 
 @pytest.mark.timeout(120)

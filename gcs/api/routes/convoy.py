@@ -1,4 +1,5 @@
-"""``/api/convoy``: the convoy and its route; route edits (append, insert, replace, remove)."""
+"""``/api/convoy``: the convoy and its route; route edits (append, insert, replace, remove); the
+release of a rover taken over from outside (:mod:`gcs.station.takeover`)."""
 
 from __future__ import annotations
 
@@ -7,11 +8,13 @@ from typing import Annotated
 from fastapi import APIRouter, Path
 
 from gcs.api.deps import FacadeDep, ReadAuth, ViewDep, WriteAuth
+from gcs.api.errors import Conflict, NotFound
 from gcs.api.schemas import ConvoyPublic, PositionCreate, RoutePublic, WaypointCreate
 from gcs.api.views import JsonBody, convoy_view, route_view
 
 router = APIRouter(prefix="/api/convoy", tags=["convoy"])
 Index = Annotated[int, Path(ge=0, le=10_000, description="0-based waypoint index")]
+RoverId = Annotated[str, Path(min_length=1, max_length=100)]
 
 
 @router.get("", response_model=ConvoyPublic, dependencies=[ReadAuth],
@@ -54,3 +57,19 @@ async def replace_waypoint(index: Index, body: PositionCreate, facade: FacadeDep
 async def remove_waypoint(index: Index, facade: FacadeDep, view: ViewDep) -> JsonBody:
     route = await facade.remove_waypoint(index)
     return JsonBody(route_view(view.geo, route, facade.snapshot().convoy.route))
+
+
+@router.post("/rovers/{rover_id}/release", response_model=ConvoyPublic, dependencies=[WriteAuth],
+             summary="Release a rover taken over from outside back to the station (it is put "
+                     "back to what the convoy does: held, or driving the rest of the route)")
+async def release_rover(rover_id: RoverId, facade: FacadeDep, view: ViewDep) -> JsonBody:
+    cv = facade.snapshot().convoy
+    if rover_id not in cv.rover_ids:
+        raise NotFound(f"there is no rover {rover_id!r}; GET /api/convoy lists them")
+    if rover_id not in cv.taken_over:
+        raise Conflict(f"the rover {rover_id} is not taken over; only a vehicle whose mode was "
+                       "changed from outside can be released")
+    cv = (await facade.release_uav(rover_id)).convoy
+    cs = view.geo.coords([cv.position, *cv.route, *cv.original_route])
+    n = len(cv.route)
+    return JsonBody(convoy_view(cv, cs[0], cs[1:1 + n], cs[1 + n:]))

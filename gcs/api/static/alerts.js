@@ -63,6 +63,10 @@ class GcsAlerts {
         now.set(`takeover:${u.id}`, ["critical", `${u.id} taken over (a pilot or the autopilot's failsafe): the station does not command it`, [release]]);
       }
     }
+    for (const rid of (s.convoy && s.convoy.taken_over) || []) {
+      const release = { label: "Release to station", fn: () => api("POST", `/api/convoy/rovers/${rid}/release`).catch(() => {}) };
+      now.set(`takeover:${rid}`, ["critical", `convoy rover ${rid} taken over (its driver, another ground station or its failsafe): the station does not command it`, [release]]);
+    }
     const p = s.protection;
     if (formed && p.team_present < p.team_needed) {
       now.set("team", ["warn", `team below the chapter's minimum: ${p.team_present} of ${p.team_needed} UAVs for ${p.mode} protection; the convoy is uncovered at times`]);
@@ -104,8 +108,8 @@ class GcsAlerts {
     const d = ev.data || {};
     if (ev.kind === "geofence-clamped") this.geofenceClamp(ev);
     else if (ev.kind === "vehicle-error") this.raise(`error:${ev.seq}`, "warn", ev.message, ev.time_s);
-    else if (ev.kind === "takeover") this.raise(`takeover-ev:${d.uav_id || ev.seq}`, "critical", ev.message, ev.time_s);
-    else if (ev.kind === "released") this.resolve(`takeover-ev:${d.uav_id || ""}`, "released to the station");
+    else if (ev.kind === "takeover") this.raise(`takeover-ev:${d.uav_id || d.vehicle_id || ev.seq}`, "critical", ev.message, ev.time_s);
+    else if (ev.kind === "released") this.resolve(`takeover-ev:${d.uav_id || d.vehicle_id || ""}`, "released to the station");
   }
 
   render() {
