@@ -191,3 +191,36 @@ async def test_a_rover_taken_over_is_not_commanded_until_released(tmp_path: Path
                 and e.data["new"] in ("lost", "taken-over")]
     with pytest.raises(InputError, match="not taken over"):
         station.mission.release_uav(rid)
+
+
+async def test_a_taken_over_rover_stays_taken_over_across_a_station_restart(
+        tmp_path: Path) -> None:
+    """The station is killed while the rover is somebody else's: the next station resumes from
+    the database and still does not command it, until the operator releases it."""
+    s = scenario_with("figure12")
+    db = tmp_path / "m.sqlite"
+    first = build_fast_station(s, db)
+    (rid,) = first.station.mission.config.rover_ids
+    rover = first.vehicles[rid]
+
+    def driver(m: Mission, now: float) -> None:
+        if rover.mode == "AUTO" and m.convoy.driving and m.convoy.progress_m > 150.0:
+            rover.switch_mode_from_outside("HOLD")
+
+    first.station.hooks.append(driver)
+    first.station.stop_when = lambda m: rid in m.convoy.taken_over and m.time_s > 100.0
+    await start_escort(first.station)
+    await first.station.run()
+    assert first.station.mission.convoy.taken_over == {rid: "HOLD"}
+    first.world.step(3.0)
+    second = build_fast_station(s, db, world=first.world, vehicles=first.vehicles)
+    m2 = second.station.mission
+    assert m2.convoy.taken_over == {rid: "HOLD"}
+    until_done = second.station.stop_when
+    second.station.stop_when = lambda m: m.time_s > 130.0
+    await second.station.run()
+    assert rover.mode == "HOLD"  # the restarted station did not start it again
+    m2.release_uav(rid)
+    second.station.stop_when = until_done
+    await second.station.run()
+    assert m2.convoy.arrived and m2.phase.value == "complete"
