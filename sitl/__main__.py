@@ -165,6 +165,10 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    # Ctrl-C stops it also when it was started with SIGINT ignored (a shell's `&` without job
+    # control does that, and its children inherit it): asyncio.run takes SIGINT over only from
+    # Python's default handler.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         asyncio.run(_main_async(args))
     except (KeyboardInterrupt, asyncio.CancelledError):

@@ -78,6 +78,29 @@ def test_launcher_prints_addresses_serves_them_and_stops_on_sigint() -> None:
         s.bind(("127.0.0.1", base))
 
 
+def test_launcher_stops_on_sigint_also_when_started_with_sigint_ignored() -> None:
+    """A shell's `&` (no job control) starts its commands with SIGINT ignored, and a test run
+    started that way passes it on: Ctrl-C must still stop the launcher."""
+    base = free_port_block(4)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sitl", "--vehicles", "copter:1", "--speedup", "5",
+         "--tcp-base-port", str(base), "--udp-base-port", str(base + 5)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    try:
+        assert proc.stdout is not None
+        assert LINE.match(proc.stdout.readline().strip())
+        assert set(_heartbeats(base, 1.0)) == {1}
+    finally:
+        try:
+            code, err = _stop(proc)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.communicate()
+            raise
+    assert code == 0 and "sitl: stopped" in err, err
+
+
 def test_launcher_fault_switches_from_the_command_line_and_stdin() -> None:
     proc, base = _start("--vehicles", "copter:2", "--speedup", "2", "--fault", "drop:2")
     try:
