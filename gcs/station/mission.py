@@ -144,7 +144,10 @@ class Mission:
             convoy_started=self.convoy.started,
             holding=self.convoy.holding,
             route_hold=self.uploads.holding,  # the station's own hold (F8), not the operator's
-            rovers_taken_over=dict(self.convoy.taken_over),  # until the operator releases them
+            # vehicles taken over from outside stay so until the operator releases them
+            uavs_taken_over={u: self.takeovers.taken_mode[u] for u in self.takeovers.taken_mode
+                             if self.uavs[u].role == UavRole.TAKEN_OVER},
+            rovers_taken_over=dict(self.convoy.taken_over),
             fuel_used_kg={u.uav_id: u.fuel_used_kg for u in self.uavs.values()},
             threat_counter=self._threat_counter,
             start_time_s=self.start_time_s,

@@ -58,6 +58,10 @@ def restore_mission(m: Mission, stored: StoredMission) -> None:
     if m.phase not in (MissionPhase.IDLE, MissionPhase.COMPLETE):
         for uav in m.uavs.values():
             uav.role = UavRole.LAUNCHING  # resolved by telemetry: airborne ones join at once
+        for uid, mode in dict(meta.get("uavs_taken_over", {})).items():
+            if uid in m.uavs:  # a pilot's until the operator releases it: not taken back
+                m.uavs[uid].role = UavRole.TAKEN_OVER
+                m.takeovers.taken_mode[uid] = str(mode)
     m.resuming = True
     m._dispatch_pending = True
     open_threats = sum(t.state.is_open for t in m.threats.values())

@@ -30,6 +30,9 @@ each route upload or hold it could not send; the UAVs go on protecting the convo
 rovers are.  Released (``POST /api/convoy/rovers/{id}/release``), it is put back to what the
 convoy does: held if the convoy holds, else given the rest of the route from where it stands,
 with a start.
+
+A station restarted on its database keeps the vehicles it had found taken over so (they are in
+its meta values) until the operator releases them.
 """
 
 from __future__ import annotations
@@ -238,6 +241,7 @@ def _take_over(m: Mission, uav: UavRecord, mode: str) -> None:
            uav_id=uav.uav_id, mode=mode, role=uav.role.value)
     m.requeue_threat_of(uav)
     m._set_role(uav, UavRole.TAKEN_OVER, f"taken over ({mode})")
+    m._save_meta()  # a restarted station must not take it back
 
 
 def _take_over_rover(m: Mission, rid: str, mode: str) -> None:
@@ -271,6 +275,7 @@ def release(m: Mission, vehicle_id: str) -> None:
     m.emit(EventKind.RELEASED, f"{uav_id} released to the station by the operator; {then}",
            uav_id=uav_id, mode=mode)
     m._set_role(uav, UavRole.RETURNING if in_air else UavRole.STANDBY, "released by the operator")
+    m._save_meta()
 
 
 def _release_rover(m: Mission, rid: str) -> None:

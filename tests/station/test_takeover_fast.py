@@ -224,3 +224,42 @@ async def test_a_taken_over_rover_stays_taken_over_across_a_station_restart(
     second.station.stop_when = until_done
     await second.station.run()
     assert m2.convoy.arrived and m2.phase.value == "complete"
+
+
+async def test_a_taken_over_uav_is_not_taken_back_by_a_restarted_station(tmp_path: Path) -> None:
+    s = scenario_with("figure12", {"uav_count = 2": "uav_count = 3"})
+    db = tmp_path / "m.sqlite"
+    first = build_fast_station(s, db)
+    victim: list[str] = []
+
+    def pilot(m: Mission, now: float) -> None:
+        escorting = [u for u in m.uavs.values() if u.role == UavRole.ESCORTING]
+        if not victim and m.formed_time_s is not None and len(escorting) == 3 and (
+                now - m.formed_time_s > 20.0):
+            victim.append(escorting[0].uav_id)
+            first.vehicles[victim[0]].switch_mode_from_outside("LOITER")
+
+    first.station.hooks.append(pilot)
+    first.station.stop_when = lambda m: bool(victim) and (
+        m.uavs[victim[0]].role == UavRole.TAKEN_OVER)
+    await start_escort(first.station)
+    await first.station.run()
+    (uid,) = victim
+    first.world.step(3.0)
+    second = build_fast_station(s, db, world=first.world, vehicles=first.vehicles)
+    m2 = second.station.mission
+    assert m2.uavs[uid].role == UavRole.TAKEN_OVER
+    until_done = second.station.stop_when
+    second.station.stop_when = lambda m: m.time_s > first.station.mission.time_s + 30.0
+    await second.station.run()
+    assert m2.uavs[uid].role == UavRole.TAKEN_OVER
+    assert second.station.setpoints_sent[uid] == 0  # the new station never commanded it
+    assert first.vehicles[uid].mode == "LOITER"
+    restart_s = first.station.mission.time_s
+    teams = [e.data["team"] for e in second.station.events(EventKind.PROTECTION_REPLANNED,
+                                                           limit=1000) if e.time_s > restart_s]
+    assert teams and all(uid not in team for team in teams)
+    m2.release_uav(uid)
+    second.station.stop_when = until_done
+    await second.station.run()
+    assert second.station.setpoints_sent[uid] > 0 and first.vehicles[uid].mode == "GUIDED"
