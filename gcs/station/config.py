@@ -53,6 +53,7 @@ class MissionConfig:
     min_escorts_remaining: int = 1  # never dispatch the last escort
     arrival_tolerance_m: float = 3.0
     guidance_rate_hz: float = 10.0
+    plane_return: str = "land"  # planes sent home: "land" (a landing sequence) or "loiter" (RTL)
 
     def layer_altitude_m(self, index: int) -> float:
         return self.escort_altitude_m + self.altitude_layer_m * index
@@ -121,4 +122,5 @@ def config_from_scenario(s: Scenario) -> MissionConfig:
         dispatch_policy=s.dispatch.dispatch_policy,
         start_convoy_when_formed=s.convoy.start == "when-formed",
         formation_tolerance_m=s.protection.formation_tolerance_m,
+        plane_return=fleet.plane_return,
     )

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from gcs.geo import EnuPoint
-from gcs.station import guidance, operator, safety, takeover
+from gcs.station import guidance, homecoming, operator, safety, takeover
 from gcs.station.actions import Hold, Launch, ReturnToLaunch, VehicleCommand
 from gcs.station.config import MissionConfig
 from gcs.station.convoy import ConvoyTracker
@@ -84,6 +84,9 @@ class UavRecord:
     launch_failures: int = 0
     launch_retry_at_s: float | None = None  # mission time of the next Launch after a failure
     dash_carrot: tuple[float, float, float] | None = None  # guidance: x, y, time
+    home: EnuPoint | None = None  # where it was first seen on the ground (its take-off point)
+    landed_s: float | None = None  # mission time it was seen landed after a return home
+    home_loiter_s: float | None = None  # ... seen loitering over home (plane_return "loiter")
 
 
 class Mission:
@@ -108,6 +111,7 @@ class Mission:
         self._clamp_warned: dict[str, float] = {}
         self.start_time_s: float | None = None  # mission clock at start-escort
         self.formed_time_s: float | None = None  # mission clock when the first team formed
+        self.completed_s: float | None = None  # mission clock when the phase became complete
         self._fuel_samples: list[tuple[UavRecord, float, float, float]] = []
         self.uploads = RouteUploads()  # the route on the rovers (gcs.station.reroute)
         self.resuming = False  # set by gcs.station.resume until the fleet has reported
@@ -167,6 +171,8 @@ class Mission:
                     speed = math.hypot(tel.velocity_enu_m_s[0], tel.velocity_enu_m_s[1])
                     self._fuel_samples.append((uav, speed, tel.position.z_m, dt))
             uav.tel = tel
+            if uav.home is None and not tel.in_air:
+                uav.home = tel.position
             # when it was last heard from: its own clock, or the mission's when that is later
             # (real SITL instances each keep their own clock: one starved of CPU falls behind,
             # one stopped and continued goes on from where it stopped; what arrives now is
@@ -219,8 +225,9 @@ class Mission:
             self._dispatch_pending = False
             self.dispatcher.evaluate(self)
         self.dispatcher.check_overrun(self)
+        self._completion()  # before guidance: a plane sent home gets no setpoint after it
         guidance.send_setpoints(self)
-        self._completion()
+        homecoming.check_returns(self)
 
     def _integrate_fuel(self) -> None:
         samples, self._fuel_samples = self._fuel_samples, []
@@ -432,7 +439,9 @@ class Mission:
         busy = any(t.state in (ThreatState.DETECTED, ThreatState.ASSIGNED, ThreatState.INSPECTING)
                    for t in self.threats.values())
         if self.convoy.arrived and not busy:
+            self.completed_s = self.time_s
             self._set_phase(MissionPhase.COMPLETE)
+            homecoming.send_planes_home(self)  # planes cannot stay over the convoy for ever
 
     # ---- reads -----------------------------------------------------------------------------
 

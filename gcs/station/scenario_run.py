@@ -30,6 +30,7 @@ from pathlib import Path
 
 from gcs.geo import EnuPoint
 from gcs.scenario import FaultKind, Scenario
+from gcs.station import homecoming
 from gcs.station.clock import SimulatedClock
 from gcs.station.config import MissionConfig, config_from_scenario
 from gcs.station.mission import Mission
@@ -147,7 +148,7 @@ def stop_condition(scenario: Scenario, player: ScenarioPlayer) -> Callable[[Miss
         if player.start_s is None:
             return False
         if scenario.end_when_route_done and m.phase == MissionPhase.COMPLETE:
-            return True
+            return homecoming.returns_settled(m)  # planes: once they are home (bounded)
         return m.time_s - player.start_s >= scenario.duration_s
 
     return stop
@@ -163,7 +164,8 @@ def build_fast_station(
         world = SimulatedWorld()
         vehicles = {}
         for vid, (kind, home) in vehicle_homes(scenario).items():
-            vehicles[vid] = SimulatedVehicle(world, vid, kind, home)
+            vehicles[vid] = SimulatedVehicle(world, vid, kind, home, land_on_return=(
+                scenario.fleet.plane_return == "land"))
 
     def set_fault(vid: str, kind: FaultKind, on: bool) -> None:
         v = vehicles[vid]

@@ -31,7 +31,8 @@ class UavRole(StrEnum):
     RETURNING = "returning"  # flying at Va back to the convoy after an inspection
     LOST = "lost"  # link lost: out of protection and dispatch
     TAKEN_OVER = "taken-over"  # its mode was changed from outside: not commanded until released
-    RETURNING_TO_LAUNCH = "returning-to-launch"  # fuel reserve reached or operator's return-all
+    # fuel reserve reached, operator's return-all, or (planes) the mission complete
+    RETURNING_TO_LAUNCH = "returning-to-launch"
 
 
 class ThreatState(StrEnum):
@@ -106,6 +107,8 @@ class EventKind(StrEnum):
     STATION_RESUMED = "station-resumed"
     TAKEOVER = "takeover"  # a UAV's mode was changed from outside (gcs.station.takeover)
     RELEASED = "released"  # the operator released a taken-over UAV to the station
+    LANDED = "landed"  # a UAV sent home landed and disarmed (gcs.station.homecoming)
+    LOITERING_AT_HOME = "loitering-at-home"  # a plane sent home to loiter is over its home
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,8 @@ The station tells such a change from its own by what it *commanded* and *when*:
 :class:`TakeoverWatch` is told by the station of every command it sends to a UAV
 (:func:`command_sent`, :func:`command_ended`) and knows which modes each command leads to on the
 UAV's firmware (:data:`modes_of`: a setpoint -> GUIDED, a launch -> GUIDED, or TAKEOFF then
-GUIDED for a plane, a return -> RTL).  A reported mode is the station's when
+GUIDED for a plane, a return -> RTL, or AUTO for a plane's landing).  A reported mode is the
+station's when
 
 * it is one of the modes of the last command sent, or
 * the UAV still shows the mode it had when that command was sent, while the command is under
@@ -61,6 +62,8 @@ def _modes_of(kind: VehicleKind, command: str) -> frozenset[str]:
             return frozenset({guided, s.mode_name(ArduPlane.takeoff_mode)})
         return frozenset({guided})
     if command == ReturnToLaunch.__name__:
+        if kind is VehicleKind.PLANE:  # RTL, or AUTO for its landing sequence (plane_return)
+            return frozenset({s.mode_name(s.rtl_mode), s.mode_name(ArduPlane.auto_mode)})
         return frozenset({s.mode_name(s.rtl_mode)})
     if command == Hold.__name__:
         return frozenset({s.mode_name(s.hold_mode)})

@@ -35,6 +35,9 @@ from sitl.spec import VehicleType
 WAYPOINT_ACCEPT_M = 2.0  # a rover's mission item counts as reached within this distance
 AIRBORNE_FRACTION = 0.9  # take-off returns once this share of the altitude is reached
 PHYSICS_DT_S = 0.02  # the built-in simulator's physics step (sitl.world: 50 Hz)
+LAND_APPROACH_M = 400.0  # as gcs.vehicles.ardupilot's landing sequence
+LAND_APPROACH_ALT_M = 40.0
+LAND_SHORT_M = 45.0  # ArduPlane touches down this far short of the land point (measured)
 
 
 class SimulatedWorld:
@@ -72,6 +75,7 @@ class SimulatedVehicle:
         *,
         heading_rad: float = 0.0,
         params: physics.VehicleParams | None = None,
+        land_on_return: bool = False,
     ) -> None:
         self._world = world
         self._id = vehicle_id
@@ -90,6 +94,11 @@ class SimulatedVehicle:
         self._mission_speed_m_s: float | None = None
         self._mission_item = 0
         self._takeoff_alt_m: float | None = None
+        # planes: a return lands (as ArduPlane's landing sequence, gcs.vehicles.ardupilot:
+        # the approach point LAND_APPROACH_M south of home, then straight in northwards) or,
+        # without it, loiters over home as ArduPlane's RTL does
+        self.land_on_return = land_on_return
+        self._landing_leg = 0  # 1: to the approach point, 2: the glide to home
         self._latest: asyncio.Queue[Telemetry] = asyncio.Queue(maxsize=1)
         self._airborne = asyncio.Event()
         self._closed = False
@@ -107,7 +116,9 @@ class SimulatedVehicle:
             self.state.alt_m >= AIRBORNE_FRACTION * self._takeoff_alt_m
         ):
             self._airborne.set()
-        if self.mode == "RTL" and self._kind != VehicleKind.ROVER:
+        if self._kind == VehicleKind.PLANE and self._landing_leg:
+            self._plane_landing()
+        elif self.mode == "RTL" and self._kind == VehicleKind.COPTER:
             if isinstance(self.target, physics.GoTo) and self._near_home():
                 self.target = physics.Land()
             if self.state.on_ground:
@@ -192,7 +203,7 @@ class SimulatedVehicle:
             return
         if not self.armed:
             raise CommandRejected("refused take-off: not armed", vehicle=self._id)
-        self.mode = "GUIDED"
+        self.mode, self._landing_leg = "GUIDED", 0
         self._takeoff_alt_m = altitude_m
         self._airborne.clear()
         self.target = physics.Takeoff(altitude_m)
@@ -211,7 +222,7 @@ class SimulatedVehicle:
             self._outside_mode = False
             raise CommandRejected(f"not taking it back into GUIDED from {self.mode} (changed "
                                   "from outside)", vehicle=self._id)
-        self.mode = "GUIDED"
+        self.mode, self._landing_leg = "GUIDED", 0
         if isinstance(setpoint, PositionVelocitySetpoint):
             x, y, z = self._local(setpoint.position)
             ve, vn, vu = setpoint.velocity_enu_m_s
@@ -239,6 +250,7 @@ class SimulatedVehicle:
     async def hold(self) -> None:
         self._check("hold")
         self.mode = "HOLD" if self._kind == VehicleKind.ROVER else "BRAKE"
+        self._landing_leg = 0
         s = self.state
         self.target = physics.Hold(s.x_m, s.y_m, s.alt_m)
 
@@ -247,10 +259,39 @@ class SimulatedVehicle:
         self.mode = "RTL"
         if self._kind == VehicleKind.ROVER:
             self.target = physics.GoTo(0.0, 0.0, 0.0)
+        elif self._kind == VehicleKind.PLANE and self.land_on_return:
+            self.mode = "AUTO"
+            self._landing_leg = 1
+            self.target = physics.GoTo(0.0, -LAND_APPROACH_M, LAND_APPROACH_ALT_M)
+        elif self._kind == VehicleKind.PLANE:  # RTL: circle over home
+            assert isinstance(self.params, physics.PlaneParams)
+            self.target = physics.Loiter(0.0, 0.0, max(self.state.alt_m, 30.0),
+                                         self.params.loiter_radius_m)
         else:
             self.target = physics.Land() if self._near_home() else physics.GoTo(
                 0.0, 0.0, max(self.state.alt_m, 15.0)
             )
+
+    def _plane_landing(self) -> None:
+        s = self.state
+        if self._landing_leg == 1 and math.hypot(s.x_m, s.y_m + LAND_APPROACH_M) < 60.0:
+            self._landing_leg = 2  # straight in to home, descending
+        if self._landing_leg == 2 and not s.on_ground:
+            if s.alt_m < 2.0:
+                self.target = physics.Land()  # the flare
+            elif not isinstance(self.target, physics.Land):
+                # ArduPlane's glide slope: from the approach point to touch down about
+                # LAND_SHORT_M short of the land point, at the approach airspeed (halfway
+                # between AIRSPEED_MIN and AIRSPEED_CRUISE), as measured (docs/plane-sim.md)
+                p = self.params
+                assert isinstance(p, physics.PlaneParams)
+                d = math.hypot(s.x_m, s.y_m)
+                alt = LAND_APPROACH_ALT_M * max(d - LAND_SHORT_M, 0.0) / (
+                    LAND_APPROACH_M - LAND_SHORT_M)
+                speed = 0.5 * (p.airspeed_min_m_s + p.airspeed_cruise_m_s)
+                self.target = physics.GoTo(0.0, 0.0, alt, speed)
+        elif s.on_ground and math.hypot(s.ve_m_s, s.vn_m_s) < 0.5:
+            self.armed, self._landing_leg = False, 0  # stopped: ArduPlane disarms
 
     def _near_home(self) -> bool:
         return math.hypot(self.state.x_m, self.state.y_m) < 1.0
