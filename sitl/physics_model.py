@@ -163,8 +163,10 @@ class PlaneParams:
 class RoverParams:
     """An ArduRover 4.x-like ground vehicle (skid steering unless min_turn_radius_m > 0)."""
 
-    max_speed_m_s: float = 5.0
-    cruise_speed_m_s: float = 2.0  # WP_SPEED / CRUISE_SPEED
+    # real ArduRover SITL (4.7, rover.parm, `--model rover`): any DO_CHANGE_SPEED is taken and
+    # driven, up to 20.0 m/s at full throttle (30 and 50 m/s asked: 20.0 m/s); docs/fixed-wing.md
+    max_speed_m_s: float = 20.0
+    cruise_speed_m_s: float = 5.0  # WP_SPEED / CRUISE_SPEED (rover.parm: 5)
     accel_m_s2: float = 1.0  # ATC_ACCEL_MAX (also the braking rate)
     turn_rate_max_rad_s: float = 1.0
     min_turn_radius_m: float = 0.0  # 0: may pivot in place; > 0: Ackermann-like, turn <= v / R

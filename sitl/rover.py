@@ -1,10 +1,12 @@
 """ArduRover 4.x behaviour: the ground convoy.
 
 Mode numbers are ArduRover's (MANUAL 0, HOLD 4, LOITER 5, AUTO 10, RTL 11, SMART_RTL 12,
-GUIDED 15).  It drives only when armed; AUTO follows the mission's waypoints at WP_SPEED (or a
-DO_CHANGE_SPEED), reaching each within WP_RADIUS, and at the end changes to HOLD
-(MIS_DONE_BEHAVE 0).  A mission uploaded while it drives replaces the old one at once, and it
-continues from the current item.  GUIDED drives to a DO_REPOSITION / position target and stops.
+GUIDED 15).  It drives only when armed; AUTO follows the mission's waypoints at WP_SPEED (5 m/s,
+or a DO_CHANGE_SPEED: any positive speed is taken, driven up to 20 m/s, the top speed of real
+ArduRover SITL's rover at full throttle), reaching each within WP_RADIUS, and at the end
+changes to HOLD (MIS_DONE_BEHAVE 0).  A mission uploaded while it drives replaces the old one
+at once, and it continues from the current item.  GUIDED drives to a DO_REPOSITION / position
+target and stops.
 """
 
 from __future__ import annotations
@@ -149,11 +151,24 @@ class RoverBehaviour(Behaviour):
         self.guided = target
         return ACCEPTED
 
+    def cmd_change_speed_rover(self, v: SimVehicle, cmd: Command) -> int:
+        """ArduRover takes any positive speed (ACCEPTED, measured with 15, 30 and 50 m/s in AUTO)
+        and drives at it up to what the vehicle can (SITL's rover: 20 m/s at full throttle)."""
+        speed = cmd.params[1]
+        if speed == -1 or speed == -2:
+            return ACCEPTED  # "no change" / "return to default"
+        if not (math.isfinite(speed) and speed > 0):
+            return FAILED
+        self.speed_m_s = min(speed, self.max_speed_m_s(v))
+        if isinstance(self.guided, physics.GoTo):  # applies to the leg being driven, too
+            self.guided = replace(self.guided, speed_m_s=self.speed_m_s)
+        return ACCEPTED
+
     commands: ClassVar[dict[int, CommandHandler]] = {
         mav.MAV_CMD_DO_REPOSITION: cmd_reposition,
         mav.MAV_CMD_NAV_RETURN_TO_LAUNCH: _set_mode_to(RTL),
         mav.MAV_CMD_NAV_LOITER_UNLIM: _set_mode_to(LOITER),
-        mav.MAV_CMD_DO_CHANGE_SPEED: Behaviour.cmd_change_speed,
+        mav.MAV_CMD_DO_CHANGE_SPEED: cmd_change_speed_rover,
         mav.MAV_CMD_MISSION_START: Behaviour.cmd_mission_start,
         mav.MAV_CMD_DO_PAUSE_CONTINUE: Behaviour.cmd_pause_continue,
     }

@@ -204,7 +204,7 @@ def test_unknown_params_are_refused() -> None:
     lambda: PlaneParams(airspeed_min_m_s=25.0),
     lambda: PlaneParams(bank_max_deg=90.0),
     lambda: PlaneParams(mass_kg=math.nan),
-    lambda: RoverParams(cruise_speed_m_s=9.0),
+    lambda: RoverParams(cruise_speed_m_s=25.0),  # above its top speed of 20 m/s
     lambda: RoverParams(min_turn_radius_m=-1.0),
 ])
 def test_bad_targets_and_params_raise_a_clear_value_error(make: object) -> None:

@@ -115,6 +115,30 @@ async def test_rover_mission_replaced_while_driving_takes_effect() -> None:
         await c.aclose()
 
 
+async def test_rover_drives_the_speed_asked_up_to_real_ardurovers_top_speed() -> None:
+    """As measured on real ArduRover SITL (docs/fixed-wing.md): WP_SPEED 5 m/s without a
+    speed, a DO_CHANGE_SPEED of 12 m/s driven at 12, one of 30 m/s ACCEPTED and driven at 20 m/s
+    (its top speed at full throttle); the old built-in refused anything above 5 m/s."""
+    async with running_world(parse_vehicles("rover:1"), speedup=40,
+                             position_delay_s=0.5) as world:
+        v = world.vehicles[0]
+        c = await MavClient.connect(v.config.tcp_port)
+        await _ready(c)
+        await c.set_interval(1, mav.MAVLINK_MSG_ID_VFR_HUD, 5)
+        assert v.params["WP_SPEED"] == 5.0
+        await _upload(c, v, [(0.0, 3000.0)], 0.0)
+        assert await c.command(1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ACCEPTED
+        assert await c.set_mode(1, 10) == ACCEPTED
+        for asked, driven in ((None, 5.0), (12.0, 12.0), (30.0, 20.0)):
+            if asked is not None:
+                assert await c.command(1, mav.MAV_CMD_DO_CHANGE_SPEED, 1, asked, -1) == ACCEPTED
+            await c.recv("VFR_HUD", 30, lambda m, d=driven: abs(m.groundspeed - d) < 0.1)
+            c.drain()
+            speeds = [(await c.recv("VFR_HUD", 2)).groundspeed for _ in range(5)]
+            assert all(abs(s - driven) < 0.1 for s in speeds), (asked, speeds)
+        await c.aclose()
+
+
 async def test_plane_auto_mission_takes_off_flies_and_ends_in_rtl() -> None:
     async with running_world(parse_vehicles("plane:1"), speedup=40,
                              position_delay_s=0.5) as world:
