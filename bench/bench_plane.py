@@ -59,8 +59,10 @@ class PlaneSampler:
     straight_s: dict[str, float] = field(default_factory=dict)
     _open: dict[str, tuple[str, float, float]] = field(default_factory=dict)
     _seen_decisions: int = 0
+    mission: Mission | None = None  # the last one seen: its UAVs' end (landed, where)
 
     def __call__(self, m: Mission, now_s: float) -> None:
+        self.mission = m
         self.turn_radius_m = m.config.turn_radius_m
         for d in m.decisions[self._seen_decisions:]:
             cost = next((c for c in d.costs if c.uav_id == d.chosen_uav_id), None)
@@ -87,6 +89,30 @@ class PlaneSampler:
             self.radius_err_m.append(flown - circle.radius_m)
             self.slot_err_s.append(
                 circle.along_track_m(ref.x_m, ref.y_m, here.x_m, here.y_m) / v)
+
+    def landings(self) -> dict[str, dict[str, Any]]:
+        """Each UAV's end of flight: seen landed (mission seconds after the mission completed),
+        its distance from where it took off, and whether it is on the ground and disarmed."""
+        m = self.mission
+        out: dict[str, dict[str, Any]] = {}
+        if m is None:
+            return out
+        for uid, u in m.uavs.items():
+            tel = u.tel
+            out[uid] = {
+                "role": u.role.value,
+                "landed_after_complete_s": (None if u.landed_s is None or m.completed_s is None
+                                            else round(u.landed_s - m.completed_s, 1)),
+                "home_loiter_after_complete_s": (
+                    None if u.home_loiter_s is None or m.completed_s is None
+                    else round(u.home_loiter_s - m.completed_s, 1)),
+                "from_home_m": (None if tel is None or u.home is None
+                                else round(tel.position.distance_xy_m(u.home), 1)),
+                "in_air": None if tel is None else tel.in_air,
+                "armed": None if tel is None else tel.armed,
+                "mode": None if tel is None else tel.mode,
+            }
+        return out
 
     def finish(self) -> None:
         for tid, t0, predicted in self._open.values():
@@ -165,6 +191,8 @@ async def fly(name: str, backend: str, speedup: float, out: Path,
         "fuel_imbalance": summary["fuel_imbalance"],
         "keep_out_clearance_m": summary["min_keep_out_clearance_m"],
         "phase": summary["phase"],
+        "landings": sampler.landings(),
+        "links_lost": summary["links_lost"],
         "kept_up": bool((summary.get("control_loop") or {}).get("kept_up", True)),
     }
 
@@ -226,7 +254,8 @@ def main(argv: list[str] | None = None) -> int:
                     r = asyncio.run(fly(name, backend, args.speedup, out, method))
                 results.setdefault((backend, method), []).append(r)
                 print(f"# {name} {backend} {method} run {i + 1}: T_i (threat, straight-line, "
-                      f"predicted, flown) {r['ti_pairs']} phase {r['phase']}", file=sys.stderr)
+                      f"predicted, flown) {r['ti_pairs']} phase {r['phase']}; links lost "
+                      f"{r['links_lost']}; end of flight {r['landings']}", file=sys.stderr)
         print(f"\n### {name} (median of {args.runs} run(s), speed-up {args.speedup:g})\n")
         print("| measure | " + " | ".join(f"{b} {meth}" for b, meth in columns)
               + " | ratio last / first |")

@@ -343,7 +343,14 @@ class Loiter:
 @dataclass(frozen=True, slots=True)
 class Land:
     """Copter: descend (descent_m_s above land_alt_low_m, then land_speed_m_s) and touch down;
-    plane: straight-in descent at land_sink_m_s and a ground roll to a stop; rover: stop."""
+    plane: straight-in descent at ``sink_m_s`` (None: land_sink_m_s) and a ground roll to a
+    stop; rover: stop."""
+
+    sink_m_s: float | None = None
+
+    def __post_init__(self) -> None:
+        _require_finite(self, self.sink_m_s or 0.0)
+        _require_speed(self, self.sink_m_s)
 
 
 Target = Idle | Hold | Takeoff | GoTo | VelocityTarget | PosVelTarget | Loiter | Land

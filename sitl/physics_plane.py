@@ -185,7 +185,7 @@ def _air(p: PlaneParams, s: State, t: Target, dt_s: float) -> State:
         accel = max(accel, p.takeoff_accel_m_s2)
     elif isinstance(t, Land):
         speed_goal = _clamp_speed(p, LAND_AIRSPEED_FACTOR * p.airspeed_min_m_s)
-        vz_goal = -p.land_sink_m_s
+        vz_goal = -(t.sink_m_s or p.land_sink_m_s)
     elif isinstance(t, Idle):  # motor off: wings level, glide at the best-glide speed
         speed_goal = _clamp_speed(p, p.best_glide_airspeed_m_s())
         cos_r = math.cos(s.roll_rad)

@@ -112,6 +112,7 @@ class PlaneBehaviour(Behaviour):
         self.g = PlaneGuided()
         self.land_start: tuple[float, float, float] | None = None  # glide slope start
         self.flaring = False
+        self.flare_sink_m_s = 1.0  # set when the flare begins
         self.stopped_s: float | None = None
         self.leg_start: tuple[float, float] = (0.0, 0.0)  # where the current item began
 
@@ -300,17 +301,26 @@ class PlaneBehaviour(Behaviour):
         low, cruise = v.params["AIRSPEED_MIN"], v.params["AIRSPEED_CRUISE"]
         speed = low + LAND_APPROACH_SPEED_FRACTION * (cruise - low)
         if self.flaring or s.alt_m - alt <= v.params["LAND_FLARE_ALT"]:
+            if not self.flaring:
+                # ArduPlane's flare sinks on at about the glide's rate (measured: a 400 m /
+                # 40 m approach, 1.7 m/s from 3 m to 1 m), never slower than the flare's own
+                assert isinstance(v.phys, physics.PlaneParams)
+                self.flare_sink_m_s = max(-s.vu_m_s, v.phys.land_sink_m_s)
             self.flaring = True
-            return physics.Land()
+            return physics.Land(self.flare_sink_m_s)
         x0, y0, alt0 = self.land_start or (s.x_m, s.y_m, s.alt_m)
         span = max(math.hypot(x - x0, y - y0), 1.0)
         total = max(span - LAND_AIM_SHORT_M, 1.0)  # the slope's end, short of the point
         ux, uy = (x - x0) / span, (y - y0) / span
         done_m = max((s.x_m - x0) * ux + (s.y_m - y0) * uy, 0.0)
         # the altitude one TECS time constant ahead on the slope (TECS's feed-forward), so
-        # the lagging altitude loop stays on the slope
+        # the lagging altitude loop stays on the slope; the slope goes on below the ground
+        # ahead of its end, so the plane keeps the slope's sink rate down to the flare (held
+        # at the ground's altitude, the lag floated it the last 10 m: with a 400 m / 40 m
+        # approach 3 m was reached 25 m short, touchdown 6 m past, the stop 50 m past the
+        # point; real ArduPlane: 3 m at 60 m short, stopped within 10 m of the point)
         lead_m = speed * v.params["TECS_TIME_CONST"]
-        glide_alt = alt0 + (alt - alt0) * min((done_m + lead_m) / total, 1.0)
+        glide_alt = alt0 + (alt - alt0) * (done_m + lead_m) / total
         # aim at a point ahead on the line, so the track converges onto it
         ahead = min(done_m + 3.0 * speed, span + 200.0)
         return physics.GoTo(x0 + ux * ahead, y0 + uy * ahead, glide_alt, speed_m_s=speed)
