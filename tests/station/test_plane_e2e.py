@@ -4,7 +4,9 @@ simulator and against real ArduPlane SITL (when ``ARDUPILOT_SITL_BIN`` is set), 
 
 Issue 10's targets, on both backends: coverage >= 0.99 with the chapter's minimum team (these
 scenarios leave 16 % slack), orbit radius error <= 5 % of R (mean), slot error <= 2 s (mean),
-and figure12-plane's outcome the same as its copter version's."""
+and figure12-plane's outcome the same as its copter version's.  At the end of moving-plane (the
+convoy arrived) the planes fly ArduPlane's landing sequence home: each lands near its NAV_LAND
+point (its take-off point), disarms, and the station reports it (``landed``)."""
 
 from __future__ import annotations
 
@@ -88,6 +90,28 @@ def test_moving_planes_on_the_builtin_simulator(moving_builtin: dict[str, Any]) 
     assert moving_builtin["phase"] == "complete"  # the convoy drove its whole route
 
 
+LANDED_WITHIN_M = 25.0  # measured stops: real ArduPlane 1-10 m, built-in 3-4 m from the point
+
+
+def _landed_near_home(r: dict[str, Any]) -> None:
+    """Every plane was sent home when the mission completed, landed (the station's ``landed``
+    event, after flying back), stopped near its land point, on the ground, disarmed, in AUTO."""
+    landings = r["landings"]
+    assert len(landings) == 4, r
+    for uid, end in landings.items():
+        assert end["role"] == "returning-to-launch", (uid, end)
+        assert end["landed_after_complete_s"] is not None, (uid, end)
+        assert end["landed_after_complete_s"] > 30.0, (uid, end)  # the way back and the glide
+        assert end["from_home_m"] <= LANDED_WITHIN_M, (uid, end)
+        assert end["in_air"] is False and end["armed"] is False and end["mode"] == "AUTO", end
+
+
+@pytest.mark.timeout(360)
+def test_moving_planes_land_home_at_the_end_on_the_builtin_simulator(
+        moving_builtin: dict[str, Any]) -> None:
+    _landed_near_home(moving_builtin)
+
+
 @pytest.mark.timeout(300)
 def test_figure12_planes_clear_one_threat_and_replan_around_the_persistent(
         tmp_path: Path) -> None:
@@ -151,6 +175,11 @@ def test_static_planes_on_real_arduplane(static_real: dict[str, Any]) -> None:
 def test_moving_planes_on_real_arduplane(moving_real: dict[str, Any]) -> None:
     _targets(moving_real)
     assert moving_real["phase"] == "complete"
+
+
+@pytest.mark.timeout(420)
+def test_moving_planes_land_home_at_the_end_on_real_arduplane(moving_real: dict[str, Any]) -> None:
+    _landed_near_home(moving_real)
 
 
 # ---- gcs serve ---------------------------------------------------------------------------------
