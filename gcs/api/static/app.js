@@ -201,7 +201,8 @@ async function loadEvents() {
 const EVENT_LEVEL = {
   "link-lost": "bad-text", "team-below-minimum": "warn-text", "fuel-reserve": "warn-text",
   "not-inspected-in-time": "bad-text", "geofence-clamped": "warn-text", "vehicle-error": "warn-text",
-  takeover: "bad-text", "link-restored": "ok-text", released: "ok-text",
+  takeover: "bad-text", "link-restored": "ok-text", released: "ok-text", landed: "ok-text",
+  "loitering-at-home": "ok-text",
 };
 function addEvent(ev) {
   if (state.loadingEvents) { state.heldEvents.push(ev); return; }  // after the page of history
