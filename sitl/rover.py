@@ -94,6 +94,9 @@ class RoverBehaviour(Behaviour):
     def on_mode_entered(self, v: SimVehicle, mode: int) -> None:
         self.guided = None
         if mode == AUTO:
+            # ArduRover's AUTO starts at WP_SPEED (measured: after a DO_CHANGE_SPEED of 30 m/s,
+            # HOLD and AUTO again with a mission without one, it drove 5.0 m/s)
+            self.speed_m_s = None
             self.start_mission(v)
 
     def fallback_target(self, v: SimVehicle) -> physics.Target:

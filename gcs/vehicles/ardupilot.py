@@ -227,6 +227,9 @@ class FirmwareStrategy:
 
     def __init__(self) -> None:
         self._last_reposition: tuple[float, float, float, float, float | None] | None = None
+        # a mission put on a vehicle held mid-route resumes past its speed item: its speed,
+        # sent once the mission is started again (AUTO starts at WP_SPEED on ArduRover)
+        self._resume_speed_m_s: float | None = None
 
     def mode_name(self, custom_mode: int) -> str:
         return self.modes.get(custom_mode, f"MODE{custom_mode}")
@@ -303,10 +306,19 @@ class FirmwareStrategy:
             await link.command_long(MAV_CMD_DO_CHANGE_SPEED,
                                     (self.mission_speed_type, speed_m_s, -1.0),
                                     f"setting the speed to {speed_m_s:g} m/s")
+        else:
+            # held: skipped too, and a speed sent now would be forgotten by AUTO (real
+            # ArduRover starts AUTO at WP_SPEED: after 30 m/s, HOLD, AUTO it drove 5.0 m/s)
+            self._resume_speed_m_s = speed_m_s
 
     async def start_mission(self, link: FirmwareLink) -> None:
         self._last_reposition = None
         await link.start_uploaded_mission()
+        speed, self._resume_speed_m_s = self._resume_speed_m_s, None
+        if speed is not None:
+            await link.command_long(MAV_CMD_DO_CHANGE_SPEED,
+                                    (self.mission_speed_type, speed, -1.0),
+                                    f"setting the speed to {speed:g} m/s")
 
     async def reposition(
         self, link: FirmwareLink, point: EnuPoint, radius_m: float, speed_m_s: float | None,

@@ -332,6 +332,20 @@ async def test_rover_mission_replaced_while_driving_continues_on_the_new_route()
     assert [c[0] for c in link.calls] == ["upload"]
 
 
+async def test_rover_mission_resumed_from_hold_is_given_its_speed_once_started() -> None:
+    """Held mid-route, the new mission resumes past its speed item, and real ArduRover's AUTO
+    starts at WP_SPEED (5 m/s): the speed is sent after the start, once."""
+    rover = ArduRover()
+    link = RecordingLink(snapshot(VehicleKind.ROVER, "HOLD", mission_item=3))
+    await rover.upload_mission(link, [EnuPoint(0, 10), EnuPoint(0, 20)], 4.0)
+    assert [c[0] for c in link.calls] == ["upload", "current"]
+    await rover.start_mission(link)
+    assert link.calls[2:] == [("start",), ("long", ardupilot.MAV_CMD_DO_CHANGE_SPEED,
+                                           (1.0, 4.0, -1.0))]
+    await rover.start_mission(link)
+    assert link.calls[4:] == [("start",)]
+
+
 async def test_mission_input_errors_upload_nothing() -> None:
     rover = ArduRover()
     for waypoints, speed, match in (([], 2.0, "waypoint"), ([EnuPoint(0, 1)], 0.0, "speed")):

@@ -202,6 +202,28 @@ async def test_rover_mission_upload_start_and_replace_while_driving() -> None:
         assert (await until(rover, lambda s: s.mode == "HOLD", 3.0)).mode == "HOLD"
 
 
+async def test_a_rover_held_mid_route_resumes_at_the_missions_speed() -> None:
+    """Held, re-routed and started again (the station's re-plan hold): the new mission resumes
+    past its speed item and ArduRover's AUTO starts at WP_SPEED (5 m/s, measured on real
+    ArduRover), so the driver sends the mission's speed after the start."""
+    async with sim_fleet("rover:1", speedup=10.0) as (_world, fleet):
+        rover = fleet.vehicles[0]
+        await rover.upload_mission([EnuPoint(0.0, 300.0)], speed_m_s=3.0)
+        await rover.arm()
+        await rover.start_mission()
+        await until(rover, lambda s: s.mode == "AUTO" and s.position.y_m > 10.0, 6.0)
+        await rover.hold()
+        held = await until(rover, lambda s: s.mode == "HOLD"
+                           and math.hypot(*s.velocity_enu_m_s[:2]) < 0.1, 6.0)
+        await rover.upload_mission([EnuPoint(0.0, 100.0), EnuPoint(0.0, 300.0)], speed_m_s=3.0)
+        await rover.start_mission()
+        going = await until(rover, lambda s: s.mode == "AUTO"
+                            and s.position.y_m > held.position.y_m + 10.0, 6.0)
+        later = await until(rover, lambda s: s.time_s > going.time_s + 5.0, 3.0)
+        speed = (later.position.y_m - going.position.y_m) / (later.time_s - going.time_s)
+        assert speed == pytest.approx(3.0, rel=0.1)  # not WP_SPEED's 5 m/s
+
+
 async def test_link_loss_is_seen_about_3_s_after_the_last_heartbeat_and_recovers() -> None:
     async with sim_fleet("copter:1,rover:1") as (world, fleet):
         copter, rover = fleet.vehicles
