@@ -115,11 +115,21 @@ def test_moving_planes_land_home_at_the_end_on_the_builtin_simulator(
 @pytest.mark.timeout(300)
 def test_figure12_planes_clear_one_threat_and_replan_around_the_persistent(
         tmp_path: Path) -> None:
-    r = asyncio.run(fly("figure12-plane", "builtin", 5.0, tmp_path))
+    # at the end the two planes loiter over home (RTL) instead of landing: the flown check of
+    # plane_return = "loiter", and a shorter end than the landing's
+    path = _shortened("figure12-plane", tmp_path, {
+        'uav_kind = "plane"': 'uav_kind = "plane"\nplane_return = "loiter"'})
+    r = asyncio.run(fly("figure12-plane", "builtin", 5.0, tmp_path / "out",
+                        scenarios_dir=path.parent))
     assert r["threats_cleared"] == 1 and r["threats_persistent"] == 1, r
     assert r["phase"] == "complete", r
     assert r["keep_out_clearance_m"] >= 0.0, r
     assert r["dispatches"] == 2 and all(f is not None for *_, f in r["ti_pairs"]), r
+    for uid, end in r["landings"].items():
+        assert end["home_loiter_after_complete_s"] is not None, (uid, end)
+        assert end["landed_after_complete_s"] is None, (uid, end)
+        assert end["in_air"] is True and end["mode"] == "RTL", (uid, end)
+        assert end["from_home_m"] <= 200.0, (uid, end)
 
 
 # ---- real ArduPlane SITL ---------------------------------------------------------------------
