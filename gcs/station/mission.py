@@ -81,6 +81,7 @@ class UavRecord:
     link_ok: bool = True
     last_seen_s: float | None = None
     exited: bool = False  # its simulator process exited (the launcher said so): lost for good
+    lost_from: UavRole | None = None  # the role it had when its link was lost
     launch_failures: int = 0
     launch_retry_at_s: float | None = None  # mission time of the next Launch after a failure
     dash_carrot: tuple[float, float, float] | None = None  # guidance: x, y, time

@@ -79,12 +79,26 @@ def check_links(m: Mission) -> None:
                    f"{uav.uav_id}: link lost (no telemetry for {silent:.1f} s); it leaves the "
                    "protection and dispatch", uav_id=uav.uav_id, silent_s=silent)
             m.requeue_threat_of(uav)
+            uav.lost_from = uav.role
             m._set_role(uav, UavRole.LOST, "link lost")
         elif fresh and not said_down and not uav.link_ok:
             uav.link_ok = True
             m.emit(EventKind.LINK_RESTORED, f"{uav.uav_id}: link restored", uav_id=uav.uav_id)
-            if uav.tel is not None and uav.tel.in_air:
-                m._set_role(uav, UavRole.RETURNING, "link restored, rejoining the convoy")
+            _rejoin(m, uav)
+
+
+def _rejoin(m: Mission, uav: UavRecord) -> None:
+    """A UAV whose link came back: in the air it flies back to the convoy; one lost while it
+    launched and still on the ground (a plane on its take-off run, a copter still spinning up)
+    goes on launching: armed, its take-off is under way; disarmed, it is launched again."""
+    if uav.role != UavRole.LOST or uav.tel is None:
+        return
+    if uav.tel.in_air:
+        m._set_role(uav, UavRole.RETURNING, "link restored, rejoining the convoy")
+    elif uav.lost_from == UavRole.LAUNCHING:
+        m._set_role(uav, UavRole.LAUNCHING, "link restored on the ground, during its launch")
+        if not uav.tel.armed:
+            uav.launch_retry_at_s = m.time_s  # (retry_launches sends it this tick)
 
 
 def process_exited(m: Mission, uav_id: str) -> None:

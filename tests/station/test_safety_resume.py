@@ -106,3 +106,37 @@ async def test_a_command_cut_off_by_the_end_of_a_run_is_sent_by_the_next_run(
     await run.station.run()
     assert calls == ["hold", "hold"]  # sent again by the next run
     assert done == [Hold("rover-1")]
+
+
+async def test_a_link_lost_and_restored_on_the_ground_during_launch_launches_again(
+        tmp_path: Path) -> None:
+    """All links stall for a moment while the planes roll for take-off (seen on real ArduPlane
+    at 5x): a UAV whose link comes back while it is still on the ground goes on launching
+    (armed: its take-off goes on; disarmed: it is launched again) instead of staying lost."""
+    run = build_fast_station(scenario_with("figure12"), tmp_path / "m.sqlite")
+    log: dict[str, float] = {}
+    uav = run.vehicles["uav-1"]
+
+    uav.deny_commands = True  # its first Launch is refused: it is still parked when the link goes
+
+    def stall(m: Mission, now: float) -> None:
+        if "cut" not in log and m.uavs["uav-1"].launch_failures:
+            log["cut"] = now
+            uav.link_lost = True
+        if "cut" in log and "restored" not in log and m.uavs["uav-1"].role == UavRole.LOST:
+            log["restored"] = now
+            log["armed"], log["on_ground"] = uav.armed, uav.state.on_ground
+            uav.link_lost = uav.deny_commands = False
+
+    run.station.hooks.append(stall)
+    await start_escort(run.station)
+    await run.station.run()
+    events = run.station.events(limit=1000)
+    assert [e.data["uav_id"] for e in events if e.kind == EventKind.LINK_LOST] == ["uav-1"]
+    assert "restored" in log and log["on_ground"] and not log["armed"], log
+    roles = [(e.data["old"], e.data["new"]) for e in events
+             if e.kind == EventKind.ROLE_CHANGED and e.data["uav_id"] == "uav-1"]
+    assert ("lost", "launching") in roles and ("launching", "escorting") in roles
+    teams = [e.data["team"] for e in events if e.kind == EventKind.PROTECTION_REPLANNED]
+    assert any("uav-1" in t and len(t) == 2 for t in teams)
+    assert run.station.snapshot().phase.value == "complete"
