@@ -37,6 +37,7 @@ from typing import Any
 
 from gcs.commands.run import check_flyable, run_fast
 from gcs.planner import dispatch as pd
+from gcs.planner import plane_times
 from gcs.scenario import load_scenario
 from gcs.station import plane_guidance
 from gcs.station.flown import run_flown
@@ -59,6 +60,9 @@ class PlaneSampler:
     straight_s: dict[str, float] = field(default_factory=dict)
     _open: dict[str, tuple[str, float, float]] = field(default_factory=dict)
     _seen_decisions: int = 0
+    # per dispatch (threat id): predicted outbound (s) and the flown phase times (s after the
+    # decision: inspection start, return start)
+    phases: dict[str, dict[str, float]] = field(default_factory=dict)
 
     def __call__(self, m: Mission, now_s: float) -> None:
         self.turn_radius_m = m.config.turn_radius_m
@@ -67,10 +71,20 @@ class PlaneSampler:
             if d.chosen_uav_id is not None and cost is not None:
                 self._open[d.chosen_uav_id] = (d.threat_id, d.time_s, cost.time_to_clear_s)
                 self.straight_s[d.threat_id] = _straight_t_i(m, d.chosen_uav_id, d.threat_id)
+                self.phases[d.threat_id] = {
+                    "out_pred": _outbound_s(m, d.chosen_uav_id, d.threat_id),
+                    "t_pred": cost.time_to_clear_s}
         self._seen_decisions = len(m.decisions)
         for uid, (tid, t0, predicted) in list(self._open.items()):
+            ph = self.phases.setdefault(tid, {})
+            role = m.uavs[uid].role
+            if role == UavRole.INSPECTING and "inspect" not in ph:
+                ph["inspect"] = m.time_s - t0
+            if role == UavRole.RETURNING and "return" not in ph:
+                ph["return"] = m.time_s - t0
             if m.uavs[uid].role == UavRole.ESCORTING:
                 self.dispatches.append((tid, t0, predicted, m.time_s - t0))
+                self.phases.setdefault(tid, {})["flown"] = m.time_s - t0
                 del self._open[uid]
         if not m.team_formed:
             return  # joining or re-phasing: not yet held to the slot
@@ -92,6 +106,28 @@ class PlaneSampler:
         for tid, t0, predicted in self._open.values():
             self.dispatches.append((tid, t0, predicted, None))
         self._open.clear()
+
+
+def _outbound_s(m: Mission, uav_id: str, threat_id: str) -> float:
+    """The planner's outbound time (decision until the inspection starts) of this dispatch."""
+    tel, threat = m.uavs[uav_id].tel, m.threats[threat_id]
+    if tel is None:
+        return math.nan
+    timing = plane_guidance.dispatch_timing(m.config, m.plane.limits)
+    go = plane_times.outbound([[tel.position.x_m, tel.position.y_m]], [tel.heading_rad],
+                              (threat.position.x_m, threat.position.y_m), timing)
+    return float(go.length_m[0]) / m.config.dash_speed_m_s
+
+
+def _phase_text(phases: dict[str, dict[str, float]], insp_s: float) -> str:
+    """Per dispatch: outbound / back, predicted -> flown (s)."""
+    out = []
+    for tid, ph in phases.items():
+        op, tp = ph.get("out_pred", math.nan), ph.get("t_pred", math.nan)
+        fi, fr = ph.get("inspect", math.nan), ph.get("return", math.nan)
+        out.append(f"{tid}: out {op:.1f}->{fi:.1f} insp {insp_s:.1f}->{fr - fi:.1f} "
+                   f"back {tp - op - insp_s:.1f}->{ph.get('flown', math.nan) - fr:.1f}")
+    return "; ".join(out)
 
 
 def _straight_t_i(m: Mission, uav_id: str, threat_id: str) -> float:
@@ -159,6 +195,7 @@ async def fly(name: str, backend: str, speedup: float, out: Path,
         "ti_pairs": [(t, round(sampler.straight_s.get(t, math.nan), 1), round(p, 1),
                       None if f is None else round(f, 1))
                      for t, _, p, f in sampler.dispatches],
+        "phases": _phase_text(sampler.phases, scenario.dispatch.inspection_time_s),
         "threats_cleared": summary["threats_cleared"],
         "threats_persistent": summary["threats_persistent"],
         "threats_total": summary["threats_total"],
@@ -226,7 +263,8 @@ def main(argv: list[str] | None = None) -> int:
                     r = asyncio.run(fly(name, backend, args.speedup, out, method))
                 results.setdefault((backend, method), []).append(r)
                 print(f"# {name} {backend} {method} run {i + 1}: T_i (threat, straight-line, "
-                      f"predicted, flown) {r['ti_pairs']} phase {r['phase']}", file=sys.stderr)
+                      f"predicted, flown) {r['ti_pairs']} phase {r['phase']}; phases "
+                      f"{r['phases']}", file=sys.stderr)
         print(f"\n### {name} (median of {args.runs} run(s), speed-up {args.speedup:g})\n")
         print("| measure | " + " | ".join(f"{b} {meth}" for b, meth in columns)
               + " | ratio last / first |")

@@ -42,6 +42,7 @@ from gcs.planner.dubins import Turn
 from gcs.planner.moving import MovingSchedule
 from gcs.planner.plane_times import PlaneTiming
 from gcs.planner.static import StaticSchedule
+from gcs.station import plane_l1
 from gcs.station.state import UavRole
 from gcs.vehicles.base import FlightLimits, LoiterSetpoint, PositionVelocitySetpoint, Setpoint
 
@@ -61,6 +62,7 @@ RADIUS_TRIM_TIME_S = 15.0
 RADIUS_TRIM_MAX_FRAC = 0.2
 REJOIN_REFRESH_S = 1.0  # a returning plane's aim is recomputed this often (13 ms each)
 RADIUS_RESEND_M = 1.0  # a trimmed radius is rounded to this (fewer repositions)
+INSPECTION_MIN_COMMAND_M = 2.0  # ArduPlane reads DO_REPOSITION's radius only when positive
 
 
 @dataclass(frozen=True)
@@ -209,20 +211,41 @@ def moving_turn(schedule: MovingSchedule, k: int, t_s: float) -> Turn | None:
 def inspection_loiter_radius_m(config: MissionConfig, envelope: PlaneEnvelope,
                                speed_m_s: float) -> float:
     """A circle over the threat that stays inside the inspection radius (so the camera keeps
-    the threat in view), but never tighter than the plane can fly at ``speed_m_s``."""
+    the threat in view), but never tighter than the plane can fly at ``speed_m_s`` (its bank
+    limit and, with an L1 controller, the smallest circle its loiter flies): the circle
+    *flown* (:func:`inspection_command_radius_m` is the one to command for it)."""
+    lim = envelope.limits
+    l1_min = (0.0 if lim is None or lim.l1_period_s is None
+              else RADIUS_MARGIN * plane_l1.min_flown_radius_m(speed_m_s, lim.l1_period_s))
     return max(INSPECTION_LOITER_FRAC * config.inspection_radius_m,
-               envelope.min_radius_m(speed_m_s))
+               envelope.min_radius_m(speed_m_s), l1_min)
+
+
+def inspection_command_radius_m(config: MissionConfig, envelope: PlaneEnvelope,
+                                speed_m_s: float, alt_m: float) -> float:
+    """The radius to command for the inspection circle: with an L1 controller (ArduPlane)
+    the one its loiter flies as :func:`inspection_loiter_radius_m` at ``alt_m`` above home
+    (the closed form of :mod:`gcs.station.plane_l1`: about 25 m for 49 m at 22 m/s, 684 m
+    above sea level); the circle itself for a plane that flies what it is told."""
+    flown = inspection_loiter_radius_m(config, envelope, speed_m_s)
+    lim = envelope.limits
+    if lim is None or lim.l1_period_s is None:
+        return flown
+    cmd = plane_l1.command_radius_m(flown, speed_m_s, config.home_alt_amsl_m + alt_m,
+                                    lim.l1_period_s)
+    return flown if cmd is None else max(cmd, INSPECTION_MIN_COMMAND_M)
 
 
 def dispatch_timing(config: MissionConfig, limits: FlightLimits | None) -> PlaneTiming:
     """What a plane flies on a dispatch, for the planner's ``T_i`` / ``S_j``
-    (:mod:`gcs.planner.plane_times`): its tightest turn at ``Va`` (``R_min`` from its own
-    limits; 0 when it reports none), the inspection radius and loiter circle flown by
+    (:mod:`gcs.planner.plane_times`): its tightest turn at ``Va`` from its own limits (the
+    larger of ``R_min`` at its bank limit and its L1 controller's ``Va T / (4 pi zeta)``; 0
+    when it reports none), the inspection radius and loiter circle flown by
     :func:`plane_setpoint`, and the camera radius within which it is back over the convoy."""
     envelope = PlaneEnvelope.of(config, limits)
     speed = envelope.clamp(config.dash_speed_m_s)
     return PlaneTiming(
-        turn_radius_m=0.0 if limits is None else limits.min_turn_radius_m(speed),
+        turn_radius_m=0.0 if limits is None else limits.tightest_turn_radius_m(speed),
         inspection_radius_m=config.inspection_radius_m,
         loiter_radius_m=inspection_loiter_radius_m(config, envelope, speed),
         loiter_clockwise=INSPECTION_CLOCKWISE,
@@ -255,7 +278,7 @@ def plane_setpoint(m: Mission, uav: UavRecord, envelope: PlaneEnvelope) -> Setpo
     if uav.role in (UavRole.DISPATCHED, UavRole.INSPECTING) and threat is not None:
         # at Va also while it inspects: it leaves at Va (no slowing down and speeding up again)
         speed = envelope.clamp(cfg.dash_speed_m_s)
-        radius = inspection_loiter_radius_m(cfg, envelope, speed)
+        radius = inspection_command_radius_m(cfg, envelope, speed, alt)
         p = threat.position
         return LoiterSetpoint(EnuPoint(p.x_m, p.y_m, alt), radius, INSPECTION_CLOCKWISE, speed)
     if uav.role == UavRole.RETURNING:

@@ -27,9 +27,14 @@ def tightest(limits: Mapping[str, FlightLimits]) -> FlightLimits | None:
     if not limits:
         return None
     values = list(limits.values())
+    # the widest L1 turn (v T / (4 pi zeta)) is the plane with the largest T / zeta
+    l1 = [v for v in values if v.l1_period_s is not None and v.l1_damping is not None]
+    widest = max(l1, key=lambda v: v.l1_turn_radius_m(1.0), default=None)
     return FlightLimits(max(v.min_airspeed_m_s for v in values),
                         min(v.max_airspeed_m_s for v in values),
-                        min(v.bank_limit_deg for v in values))
+                        min(v.bank_limit_deg for v in values),
+                        None if widest is None else widest.l1_period_s,
+                        None if widest is None else widest.l1_damping)
 
 
 def check_flyable(config: MissionConfig, limits: Mapping[str, FlightLimits]) -> None:

@@ -461,7 +461,12 @@ class ArduPlane(FirmwareStrategy):
                     return None
                 value *= scale
             values[key] = value
-        return FlightLimits(values["min"], values["max"], values["bank"])
+        # the L1 controller's tuning (its tightest turn towards a point); absent: no L1
+        period, damping = (await link.get_param("NAVL1_PERIOD"),
+                           await link.get_param("NAVL1_DAMPING"))
+        if period is None or damping is None or period <= 0.0 or damping <= 0.0:
+            period = damping = None
+        return FlightLimits(values["min"], values["max"], values["bank"], period, damping)
 
     async def follow(self, link: FirmwareLink, setpoint: Setpoint) -> None:
         """A loiter setpoint is a GUIDED loiter circle (DO_REPOSITION with the signed radius,

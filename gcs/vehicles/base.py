@@ -72,15 +72,43 @@ GRAVITY_M_S2 = 9.80665
 @dataclass(frozen=True)
 class FlightLimits:
     """What a fixed-wing can fly, read from its own parameters (ArduPlane: AIRSPEED_MIN,
-    AIRSPEED_MAX, ROLL_LIMIT_DEG)."""
+    AIRSPEED_MAX, ROLL_LIMIT_DEG; NAVL1_PERIOD and NAVL1_DAMPING where its navigation is
+    ArduPilot's L1 controller, None otherwise)."""
 
     min_airspeed_m_s: float
     max_airspeed_m_s: float
     bank_limit_deg: float
+    l1_period_s: float | None = None
+    l1_damping: float | None = None
+
+    def __post_init__(self) -> None:
+        if (self.l1_period_s is None) != (self.l1_damping is None):
+            raise ValueError("l1_period_s and l1_damping are given together or not at all.")
+        if self.l1_period_s is not None and self.l1_damping is not None and not (
+                math.isfinite(self.l1_period_s) and self.l1_period_s > 0.0
+                and math.isfinite(self.l1_damping) and self.l1_damping > 0.0):
+            raise ValueError(f"NAVL1_PERIOD ({self.l1_period_s}) and NAVL1_DAMPING "
+                             f"({self.l1_damping}) must be positive and finite.")
 
     def min_turn_radius_m(self, speed_m_s: float) -> float:
         """R_min = v^2 / (g tan(bank limit)): the tightest level turn at ``speed_m_s``."""
         return speed_m_s * speed_m_s / (GRAVITY_M_S2 * math.tan(math.radians(self.bank_limit_deg)))
+
+    def l1_turn_radius_m(self, speed_m_s: float) -> float:
+        """The tightest turn ArduPilot's L1 controller commands towards a point (0 without L1).
+
+        Its lateral acceleration is ``K_L1 v^2 / L1 sin(Nu)`` with ``K_L1 = 4 zeta^2``,
+        ``L1 = zeta T v / pi`` and ``|Nu| <= pi / 2`` (AP_L1_Control: update_waypoint, and
+        update_loiter's capture), so at most ``4 pi zeta v / T``: a radius of
+        ``v T / (4 pi zeta)`` (35 m at 22 m/s with T = 15 s, zeta = 0.75)."""
+        if self.l1_period_s is None or self.l1_damping is None:
+            return 0.0
+        return speed_m_s * self.l1_period_s / (4.0 * math.pi * self.l1_damping)
+
+    def tightest_turn_radius_m(self, speed_m_s: float) -> float:
+        """The tightest turn the plane flies at ``speed_m_s`` when sent somewhere: the larger
+        of ``R_min`` at the bank limit and the L1 controller's."""
+        return max(self.min_turn_radius_m(speed_m_s), self.l1_turn_radius_m(speed_m_s))
 
 
 @runtime_checkable
