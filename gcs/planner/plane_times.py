@@ -63,10 +63,11 @@ class PlaneTiming:
     loiter_radius_m: float = 0.0  # the inspection loiter circle about the threat
     loiter_clockwise: bool = False
     capture_radius_m: float = 0.0  # back over the convoy within this of it (r)
+    speed_up_lost_m: float = 0.0  # outbound: lost to the airspeed ramp to Va (plane_speed)
 
     def __post_init__(self) -> None:
         for name in ("turn_radius_m", "inspection_radius_m", "loiter_radius_m",
-                     "capture_radius_m"):
+                     "capture_radius_m", "speed_up_lost_m"):
             non_negative(name, getattr(self, name))
 
 
@@ -372,7 +373,7 @@ def inspected_by_s(positions_m: npt.ArrayLike, headings_rad: npt.ArrayLike,
     if pos.shape[0] == 0 or threats.shape[0] == 0:
         return np.full((pos.shape[0], threats.shape[0]), np.inf)
     go = outbound(pos, headings_rad, threats, timing)
-    out: FloatArray = go.length_m / speed_m_s + inspection_time_s
+    out: FloatArray = (go.length_m + timing.speed_up_lost_m) / speed_m_s + inspection_time_s
     return out
 
 
@@ -387,12 +388,13 @@ def round_trip_times_s(route: rt.Route, positions_m: npt.ArrayLike,
     pos = np.asarray(positions_m, dtype=np.float64).reshape(-1, 2)
     head = np.asarray(headings_rad, dtype=np.float64).reshape(-1)
     go = outbound(pos, head, threat, timing)
-    there = go.length_m / va + insp
+    flown = go.length_m / va + insp  # along the path at Va; the ramp to Va only adds time
+    there = flown + timing.speed_up_lost_m / va
     txy = (float(threat[0]), float(threat[1]))
     joined = np.isfinite(_joined_inspection_start(pos[:, 0], pos[:, 1], head, threat[0],
                                                   threat[1], timing))
     # joined: where the inspection ends along the same path from here; else from the disc
-    jx, jy, jh = inspection_exit(pos[:, 0], pos[:, 1], head, txy, timing, va, there)
+    jx, jy, jh = inspection_exit(pos[:, 0], pos[:, 1], head, txy, timing, va, flown)
     dx, dy, dh = inspection_exit(go.x_m, go.y_m, go.heading_rad, txy, timing, va, insp)
     ex, ey, eh = (np.where(joined, a, b) for a, b in ((jx, dx), (jy, dy), (jh, dh)))
     back = intercept_times_s(route, ex, ey, eh, convoy_arc_m + convoy_speed_m_s * there,

@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from gcs.geo import EnuPoint
-from gcs.planner import plane_times
+from gcs.planner import plane_speed, plane_times
 from gcs.planner.dubins import Turn
 from gcs.planner.moving import MovingSchedule
 from gcs.planner.plane_times import PlaneTiming
@@ -62,6 +62,9 @@ RADIUS_TRIM_TIME_S = 15.0
 RADIUS_TRIM_MAX_FRAC = 0.2
 REJOIN_REFRESH_S = 1.0  # a returning plane's aim is recomputed this often (13 ms each)
 RADIUS_RESEND_M = 1.0  # a trimmed radius is rounded to this (fewer repositions)
+# ArduPlane's airspeed response (TECS, measured on real SITL; sitl.physics_model.PlaneParams)
+AIRSPEED_ACCEL_M_S2 = 0.7
+AIRSPEED_TAU_S = 3.0
 INSPECTION_MIN_COMMAND_M = 2.0  # ArduPlane reads DO_REPOSITION's radius only when positive
 
 
@@ -241,7 +244,8 @@ def dispatch_timing(config: MissionConfig, limits: FlightLimits | None) -> Plane
     (:mod:`gcs.planner.plane_times`): its tightest turn at ``Va`` from its own limits (the
     larger of ``R_min`` at its bank limit and its L1 controller's ``Va T / (4 pi zeta)``; 0
     when it reports none), the inspection radius and loiter circle flown by
-    :func:`plane_setpoint`, and the camera radius within which it is back over the convoy."""
+    :func:`plane_setpoint`, the camera radius within which it is back over the convoy, and
+    the distance an escort at ``v`` loses speeding up to ``Va`` (:mod:`gcs.planner.plane_speed`)."""
     envelope = PlaneEnvelope.of(config, limits)
     speed = envelope.clamp(config.dash_speed_m_s)
     return PlaneTiming(
@@ -250,6 +254,8 @@ def dispatch_timing(config: MissionConfig, limits: FlightLimits | None) -> Plane
         loiter_radius_m=inspection_loiter_radius_m(config, envelope, speed),
         loiter_clockwise=INSPECTION_CLOCKWISE,
         capture_radius_m=config.camera_radius_m,
+        speed_up_lost_m=plane_speed.speed_up_lost_m(
+            min(config.cruise_speed_m_s, speed), speed, AIRSPEED_ACCEL_M_S2, AIRSPEED_TAU_S),
     )
 
 
