@@ -63,9 +63,16 @@ class PlaneSampler:
     # per dispatch (threat id): predicted outbound (s) and the flown phase times (s after the
     # decision: inspection start, return start)
     phases: dict[str, dict[str, float]] = field(default_factory=dict)
+    up_s: float | None = None  # first tick with every UAV up (none launching)
+    formed_s: float | None = None  # first tick the first team had formed
 
     def __call__(self, m: Mission, now_s: float) -> None:
         self.turn_radius_m = m.config.turn_radius_m
+        if self.up_s is None and all(u.role not in (UavRole.LAUNCHING, UavRole.STANDBY)
+                                     for u in m.uavs.values()):
+            self.up_s = m.time_s
+        if self.formed_s is None and m.team_formed:
+            self.formed_s = m.time_s
         for d in m.decisions[self._seen_decisions:]:
             cost = next((c for c in d.costs if c.uav_id == d.chosen_uav_id), None)
             if d.chosen_uav_id is not None and cost is not None:
@@ -148,20 +155,22 @@ class EscortMethod:
     """A tick hook that sets how escorts are flown (plane_guidance.CIRCLES or LOOK_AHEAD)."""
 
     method: str
+    formation: str = plane_guidance.MATCHED
 
     def __call__(self, m: Mission, now_s: float) -> None:
         m.plane.escort = self.method
+        m.plane.formation = self.formation
 
 
 async def fly(name: str, backend: str, speedup: float, out: Path,
               method: str = plane_guidance.CIRCLES, scenarios_dir: Path | None = None,
-              ) -> dict[str, Any]:
+              formation: str = plane_guidance.MATCHED) -> dict[str, Any]:
     """Fly ``scenarios_dir/name.toml`` (default: the shipped scenarios) end to end."""
     scenario = load_scenario((scenarios_dir or ROOT / "scenarios") / f"{name}.toml")
     out.mkdir(parents=True, exist_ok=True)
     (out / "m.sqlite").unlink(missing_ok=True)
     sampler = PlaneSampler()
-    escort = EscortMethod(method)
+    escort = EscortMethod(method, formation)
     if backend == "fast":  # in-process planes (the built-in simulator's physics), no MAVLink
 
         def hooks(m: Mission, now_s: float) -> None:
@@ -195,6 +204,9 @@ async def fly(name: str, backend: str, speedup: float, out: Path,
         "ti_pairs": [(t, round(sampler.straight_s.get(t, math.nan), 1), round(p, 1),
                       None if f is None else round(f, 1))
                      for t, _, p, f in sampler.dispatches],
+        "formed_after_up_s": (sampler.formed_s - sampler.up_s
+                              if sampler.formed_s is not None and sampler.up_s is not None
+                              else math.nan),
         "phases": _phase_text(sampler.phases, scenario.dispatch.inspection_time_s),
         "threats_cleared": summary["threats_cleared"],
         "threats_persistent": summary["threats_persistent"],
@@ -207,6 +219,7 @@ async def fly(name: str, backend: str, speedup: float, out: Path,
 
 
 ROWS = [
+    ("formed_after_up_s", "team formed after the last take-off (s)", "{:.1f}"),
     ("coverage", "coverage fraction", "{:.3f}"),
     ("longest_gap_s", "longest gap (s)", "{:.1f}"),
     ("radius_err_mean_pct", "radius error mean (% of R)", "{:.1f}"),
@@ -245,6 +258,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--methods", nargs="*", default=[plane_guidance.CIRCLES],
                         choices=[plane_guidance.CIRCLES, plane_guidance.LOOK_AHEAD],
                         help="how escorts are flown (compare both with both names)")
+    parser.add_argument("--formations", nargs="*", default=[plane_guidance.MATCHED],
+                        choices=[plane_guidance.MATCHED, plane_guidance.NEAREST],
+                        help="how a fresh static schedule is started (compare both)")
     parser.add_argument("--keep", type=Path, default=None,
                         help="keep each run's report in KEEP/<scenario>-<backend>-<run>")
     args = parser.parse_args(argv)
@@ -252,21 +268,24 @@ def main(argv: list[str] | None = None) -> int:
     if "ardupilot" in backends and not os.environ.get("ARDUPILOT_SITL_BIN"):
         print("ARDUPILOT_SITL_BIN is not set: real ArduPlane left out", file=sys.stderr)
         backends.remove("ardupilot")
-    columns = [(b, meth) for meth in args.methods for b in backends]
+    columns = [(b, meth, form) for form in args.formations for meth in args.methods
+               for b in backends]
     for name in args.scenarios:
-        results: dict[tuple[str, str], list[dict[str, Any]]] = {}
-        for backend, method in columns:
+        results: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
+        for backend, method, formation in columns:
             for i in range(args.runs):
                 with tempfile.TemporaryDirectory(prefix="bench-plane-") as tmp:
                     out = Path(tmp) if args.keep is None else (
-                        args.keep / f"{name}-{backend}-{method}-{i + 1}")
-                    r = asyncio.run(fly(name, backend, args.speedup, out, method))
-                results.setdefault((backend, method), []).append(r)
-                print(f"# {name} {backend} {method} run {i + 1}: T_i (threat, straight-line, "
-                      f"predicted, flown) {r['ti_pairs']} phase {r['phase']}; phases "
-                      f"{r['phases']}", file=sys.stderr)
+                        args.keep / f"{name}-{backend}-{method}-{formation}-{i + 1}")
+                    r = asyncio.run(fly(name, backend, args.speedup, out, method,
+                                        formation=formation))
+                results.setdefault((backend, method, formation), []).append(r)
+                print(f"# {name} {backend} {method} {formation} run {i + 1}: T_i (threat, "
+                      f"straight-line, predicted, flown) {r['ti_pairs']} phase {r['phase']}; "
+                      f"phases {r['phases']}; formed {r['formed_after_up_s']:.1f} s after the "
+                      f"last take-off", file=sys.stderr)
         print(f"\n### {name} (median of {args.runs} run(s), speed-up {args.speedup:g})\n")
-        print("| measure | " + " | ".join(f"{b} {meth}" for b, meth in columns)
+        print("| measure | " + " | ".join(f"{b} {meth} {form}" for b, meth, form in columns)
               + " | ratio last / first |")
         print("|---|" + "---|" * (len(columns) + 1))
         for key, label, fmt in ROWS:

@@ -152,6 +152,8 @@ def on_circle(circle: Circle, here: EnuPoint) -> bool:
 CIRCLES = "circles"  # the chosen way: ArduPlane's loiter on the reference's circle
 LOOK_AHEAD = "look-ahead"  # the measured alternative: a point LOOK_AHEAD_S ahead on it
 LOOK_AHEAD_S = 3.0
+MATCHED = "matched"  # a fresh static schedule's phase matched to the planes (plane_formation)
+NEAREST = "nearest"  # the schedule started now, each slot to the nearest plane
 
 
 @dataclass
@@ -341,6 +343,9 @@ class PlaneState:
     trims: dict[str, RadiusTrim] = field(default_factory=dict)
     rejoin_aims: dict[str, tuple[float, EnuPoint]] = field(default_factory=dict)  # (when, aim)
     escort: str = CIRCLES  # or LOOK_AHEAD (bench_plane measures both on real ArduPlane)
+    # a fresh static schedule: started to match where the planes are (plane_formation), or
+    # NEAREST (each slot to the nearest plane, as copters; bench_plane's baseline)
+    formation: str = MATCHED
 
 
 def _look_ahead(m: Mission, uav_id: str, alt_m: float, speed_m_s: float) -> Setpoint:

@@ -23,8 +23,10 @@ from gcs.planner.moving import MovingSchedule, moving_protection, moving_schedul
 from gcs.planner.reference import ReferenceStates
 from gcs.planner.static import StaticSchedule, min_uavs_static, static_schedule
 from gcs.station.config import MissionConfig
-from gcs.station.plane_guidance import escort_circle
+from gcs.station.plane_formation import matched_schedule
+from gcs.station.plane_guidance import MATCHED, PlaneEnvelope, escort_circle
 from gcs.station.state import EventKind, ProtectionMode, ProtectionSlot, ProtectionStatus
+from gcs.vehicles.base import VehicleKind
 
 if TYPE_CHECKING:
     from gcs.station.mission import Mission
@@ -71,6 +73,10 @@ class ProtectionController:
         if mode != self.mode or self.schedule is None:
             self.schedule = self._fresh(m, mode, n)
             self.ids = self._nearest_slots(m, escorts)
+            if (isinstance(self.schedule, StaticSchedule)
+                    and self.config.uav_kind == VehicleKind.PLANE
+                    and m.plane.formation == MATCHED):
+                self.schedule, self.ids = self._matched(m, self.schedule, escorts)
         else:
             kept = [self.ids.index(u) for u in escorts if u in self.ids]
             self.schedule = self.schedule.rephased(n, keep=kept)
@@ -102,6 +108,26 @@ class ProtectionController:
                                convoy_speed_m_s=cfg.convoy_speed_m_s,
                                convoy_heading_rad=m.convoy.heading_rad,
                                **common)  # type: ignore[arg-type]
+
+    def _matched(self, m: Mission, schedule: StaticSchedule, escorts: list[str]
+                 ) -> tuple[StaticSchedule, list[str]]:
+        """Planes: the static schedule started where the planes will each be on their slot
+        soonest (:mod:`gcs.station.plane_formation`); they hold slots by airspeed only."""
+        tels = [m.uavs[u].tel for u in escorts]
+        if any(t is None for t in tels):
+            return schedule, self._nearest_slots(m, escorts)
+        cfg = self.config
+        v = cfg.cruise_speed_m_s
+        env = PlaneEnvelope.of(cfg, m.plane.limits)
+        lim = m.plane.limits
+        pos = np.array([[t.position.x_m, t.position.y_m] for t in tels if t is not None])
+        head = np.array([t.heading_rad for t in tels if t is not None])
+        c = m.convoy.position
+        shifted, ids, _latest = matched_schedule(
+            schedule, (c.x_m, c.y_m), escorts, pos, head, v,
+            0.0 if lim is None else lim.tightest_turn_radius_m(v),
+            env.max_speed_m_s - v, v - env.min_speed_m_s)
+        return shifted, ids
 
     def _nearest_slots(self, m: Mission, escorts: list[str]) -> list[str]:
         """Greedy: each slot of the new schedule to the nearest escort (fewest long chases)."""
