@@ -244,14 +244,15 @@ def inspection_command_radius_m(config: MissionConfig, envelope: PlaneEnvelope,
 def dispatch_timing(config: MissionConfig, limits: FlightLimits | None) -> PlaneTiming:
     """What a plane flies on a dispatch, for the planner's ``T_i`` / ``S_j``
     (:mod:`gcs.planner.plane_times`): its tightest turn at ``Va`` from its own limits (the
-    larger of ``R_min`` at its bank limit and its L1 controller's ``Va T / (4 pi zeta)``; 0
-    when it reports none), the inspection radius and loiter circle flown by
-    :func:`plane_setpoint`, the camera radius within which it is back over the convoy, and
-    the distance an escort at ``v`` loses speeding up to ``Va`` (:mod:`gcs.planner.plane_speed`)."""
+    larger of ``R_min`` at its bank limit and its L1 controller's turn as flown,
+    :func:`gcs.station.plane_l1.capture_turn_radius_m`; 0 when it reports none), the
+    inspection radius and loiter circle flown by :func:`plane_setpoint`, the camera radius
+    within which it is back over the convoy, and the distance an escort at ``v`` loses
+    speeding up to ``Va`` (:mod:`gcs.planner.plane_speed`)."""
     envelope = PlaneEnvelope.of(config, limits)
     speed = envelope.clamp(config.dash_speed_m_s)
     return PlaneTiming(
-        turn_radius_m=0.0 if limits is None else limits.tightest_turn_radius_m(speed),
+        turn_radius_m=0.0 if limits is None else plane_l1.capture_turn_radius_m(limits, speed),
         inspection_radius_m=config.inspection_radius_m,
         loiter_radius_m=inspection_loiter_radius_m(config, envelope, speed),
         loiter_clockwise=INSPECTION_CLOCKWISE,

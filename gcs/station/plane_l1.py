@@ -21,6 +21,10 @@ it, so it is commanded by this closed form.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from gcs.vehicles.base import FlightLimits
 
 L1_ACCEL_FRACTION = 0.72  # eta: the share of the L1 loiter's acceleration demand achieved
 
@@ -67,3 +71,14 @@ def command_radius_m(flown_m: float, speed_m_s: float, amsl_m: float,
     if r0 <= 0.0:
         return None
     return r0 / eas2tas_squared(amsl_m)
+
+
+def capture_turn_radius_m(limits: FlightLimits, speed_m_s: float) -> float:
+    """The tightest turn a plane flies when sent somewhere (a dispatch, a return): the larger
+    of ``R_min`` at its bank limit and, with an L1 controller, the turn of L1's largest demand
+    ``4 pi zeta v / T`` (:meth:`FlightLimits.l1_turn_radius_m`) of which the airframe achieves
+    :data:`L1_ACCEL_FRACTION`: ``v T / (4 pi zeta eta)``, 48.6 m at 22 m/s (real ArduPlane SITL
+    flew its turns back from an inspection at 49.8 m, figure12-plane)."""
+    l1 = limits.l1_turn_radius_m(speed_m_s) / L1_ACCEL_FRACTION
+    return max(limits.min_turn_radius_m(speed_m_s), l1)
+

@@ -25,6 +25,7 @@ from gcs.planner.static import StaticSchedule, min_uavs_static, static_schedule
 from gcs.station.config import MissionConfig
 from gcs.station.plane_formation import matched_schedule
 from gcs.station.plane_guidance import MATCHED, PlaneEnvelope, escort_circle
+from gcs.station.plane_l1 import capture_turn_radius_m
 from gcs.station.state import EventKind, ProtectionMode, ProtectionSlot, ProtectionStatus
 from gcs.vehicles.base import VehicleKind
 
@@ -125,7 +126,7 @@ class ProtectionController:
         c = m.convoy.position
         shifted, ids, _latest = matched_schedule(
             schedule, (c.x_m, c.y_m), escorts, pos, head, v,
-            0.0 if lim is None else lim.tightest_turn_radius_m(v),
+            0.0 if lim is None else capture_turn_radius_m(lim, v),
             env.max_speed_m_s - v, v - env.min_speed_m_s)
         return shifted, ids
 

@@ -105,11 +105,6 @@ class FlightLimits:
             return 0.0
         return speed_m_s * self.l1_period_s / (4.0 * math.pi * self.l1_damping)
 
-    def tightest_turn_radius_m(self, speed_m_s: float) -> float:
-        """The tightest turn the plane flies at ``speed_m_s`` when sent somewhere: the larger
-        of ``R_min`` at the bank limit and the L1 controller's."""
-        return max(self.min_turn_radius_m(speed_m_s), self.l1_turn_radius_m(speed_m_s))
-
 
 @runtime_checkable
 class Vehicle(Protocol):

@@ -35,13 +35,15 @@ def test_l1_turn_radius_is_the_largest_acceleration_of_the_l1_law() -> None:
     # 22 m/s, T = 15 s, zeta = 0.75: 330 / (3 pi) = 35.0 m, above R_min = 23.0 m at 65 deg
     assert L1_LIMITS.l1_turn_radius_m(22.0) == pytest.approx(35.01, abs=0.01)
     assert L1_LIMITS.min_turn_radius_m(22.0) == pytest.approx(23.0, abs=0.05)
-    assert L1_LIMITS.tightest_turn_radius_m(22.0) == L1_LIMITS.l1_turn_radius_m(22.0)
-    # no L1 (the in-process planes): the bank limit alone; a 30 deg bank is wider than L1's
+    # as flown: the airframe achieves eta = 0.72 of the demand, 35.0 / 0.72 = 48.6 m
+    cap = plane_l1.capture_turn_radius_m
+    assert cap(L1_LIMITS, 22.0) == pytest.approx(35.01 / 0.72, abs=0.02)
+    # no L1 (the in-process planes): the bank limit alone; a 15 deg bank is wider than L1's
     no_l1 = FlightLimits(10.0, 30.0, 65.0)
     assert no_l1.l1_turn_radius_m(22.0) == 0.0
-    assert no_l1.tightest_turn_radius_m(22.0) == no_l1.min_turn_radius_m(22.0)
-    shallow = FlightLimits(10.0, 30.0, 30.0, 15.0, 0.75)
-    assert shallow.tightest_turn_radius_m(22.0) == shallow.min_turn_radius_m(22.0)
+    assert cap(no_l1, 22.0) == no_l1.min_turn_radius_m(22.0)
+    shallow = FlightLimits(10.0, 30.0, 15.0, 15.0, 0.75)
+    assert cap(shallow, 22.0) == shallow.min_turn_radius_m(22.0)
 
 
 @pytest.mark.parametrize(("period", "damping"), [
@@ -101,7 +103,7 @@ def test_dispatched_plane_is_timed_with_l1s_turn_and_commanded_the_trimmed_circl
     config = config_from_scenario(shipped("figure12-plane"))
     alt = config.escort_altitude_m
     timing = pg.dispatch_timing(config, L1_LIMITS)
-    assert timing.turn_radius_m == pytest.approx(L1_LIMITS.l1_turn_radius_m(22.0))
+    assert timing.turn_radius_m == pytest.approx(L1_LIMITS.l1_turn_radius_m(22.0) / 0.72)
     env = pg.PlaneEnvelope.of(config, L1_LIMITS)
     cmd = pg.inspection_command_radius_m(config, env, 22.0, alt)
     assert timing.loiter_radius_m == pytest.approx(0.7 * config.inspection_radius_m)
@@ -110,6 +112,7 @@ def test_dispatched_plane_is_timed_with_l1s_turn_and_commanded_the_trimmed_circl
     assert cmd < 0.6 * timing.loiter_radius_m  # about 25 m for 49 m
     plain = FlightLimits(10.0, 30.0, 65.0)
     assert pg.dispatch_timing(config, plain).turn_radius_m == plain.min_turn_radius_m(22.0)
+    assert pg.dispatch_timing(config, None).turn_radius_m == 0.0
     env0 = pg.PlaneEnvelope.of(config, plain)
     assert pg.inspection_command_radius_m(config, env0, 22.0, alt) == (
         pg.inspection_loiter_radius_m(config, env0, 22.0))

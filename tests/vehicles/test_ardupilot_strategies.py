@@ -236,7 +236,7 @@ async def test_plane_flight_limits_come_from_its_parameters() -> None:
     l1 = await ArduPlane().flight_limits(link)
     assert l1 is not None and (l1.l1_period_s, l1.l1_damping) == (15.0, 0.75)
     # L1's tightest turn at 20 m/s: 20 * 15 / (4 pi 0.75) = 31.8 m, wider than R_min's 19.0
-    assert l1.tightest_turn_radius_m(20.0) == pytest.approx(31.83, abs=0.01)
+    assert l1.l1_turn_radius_m(20.0) == pytest.approx(31.83, abs=0.01)
     link.params = {"ARSPD_FBW_MIN": 9.0, "ARSPD_FBW_MAX": 22.0, "LIM_ROLL_CD": 4500.0}
     old = await ArduPlane().flight_limits(link)  # the names before ArduPlane 4.5
     assert old is not None and old.bank_limit_deg == pytest.approx(45.0)
