@@ -38,11 +38,15 @@ CLAMP_WARN_EVERY_S = 10.0
 
 
 def team_tracking(m: Mission) -> bool:
-    """All escorts within the formation tolerance of their references."""
+    """All escorts within the formation tolerance of their references (and planes on their
+    circle, :func:`plane_guidance.formed_on_circle`)."""
     tol = m.config.formation_tolerance_m
+    planes = m.config.uav_kind == VehicleKind.PLANE
     for uav in m.escorts():
         ref = m.protection.reference(m, uav.uav_id)
         if ref is None or uav.tel is None or uav.tel.position.distance_xy_m(ref[0]) > tol:
+            return False
+        if planes and not plane_guidance.formed_on_circle(m, uav.uav_id, uav.tel.position):
             return False
     return True
 

@@ -52,6 +52,7 @@ if TYPE_CHECKING:
 
 SLOT_TIME_CONSTANT_S = 8.0  # airspeed change per metre of slot error: 1 / this
 ON_CIRCLE_FRAC = 0.3  # the slot is held by airspeed within this fraction of R of the circle
+FORMED_RADIUS_FRAC = 0.03  # formed: on the circle to this fraction of R (issue 10: within 5 %)
 SPEED_MARGIN_M_S = 1.5  # commanded airspeeds keep this far inside the airframe's limits
 INSPECTION_LOITER_FRAC = 0.7  # the inspection circle's radius as a share of the inspection radius
 REJOIN_LOITER_FRAC = 0.6  # a returning plane circles the convoy's point at this share of r
@@ -200,6 +201,20 @@ def escort_circle(m: Mission, uav_id: str) -> tuple[Circle, EnuPoint] | None:
         return arc_circle(pos.x_m, pos.y_m, heading, schedule.protection.turn_radius_m,
                           turn), pos
     return None
+
+
+def formed_on_circle(m: Mission, uav_id: str, here: EnuPoint) -> bool:
+    """A plane has formed only once it is on its reference's circle to
+    :data:`FORMED_RADIUS_FRAC` of its radius: a plane matched to its slot
+    (:mod:`gcs.station.plane_formation`) is within the formation tolerance of its reference
+    while it is still converging onto the circle (6 m off a 120 m orbit, fast path)."""
+    found = escort_circle(m, uav_id)
+    if found is None:
+        return True  # on top of the convoy: no circle
+    circle = found[0]
+    off_m = abs(math.hypot(here.x_m - circle.center_x_m, here.y_m - circle.center_y_m)
+                - circle.radius_m)
+    return off_m <= FORMED_RADIUS_FRAC * circle.radius_m
 
 
 def moving_turn(schedule: MovingSchedule, k: int, t_s: float) -> Turn | None:
