@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from gcs.geo import EnuPoint
-from gcs.planner import plane_times
+from gcs.planner import plane_speed, plane_times
 from gcs.planner.plane_times import PlaneTiming
 from gcs.planner.route import Route
 from gcs.station.config import MissionConfig
@@ -108,9 +108,14 @@ def _plane_eta(u: UavState, snap: MissionSnapshot, va: float, timing: PlaneTimin
     starts, or until it is back over the convoy (the convoy driving on along ``route``)."""
     p, h = u.position, u.heading_rad
     if threat is not None:
+        from gcs.station.plane_guidance import AIRSPEED_ACCEL_M_S2, AIRSPEED_TAU_S
+
         go = plane_times.outbound([[p.x_m, p.y_m]], [h],
                                   (threat.position.x_m, threat.position.y_m), timing)
-        return round(float(go.length_m[0]) / va, 1)
+        # still speeding up to Va: the distance that ramp loses (gcs.planner.plane_speed)
+        lost = plane_speed.speed_up_lost_m(min(u.speed_m_s, va), va, AIRSPEED_ACCEL_M_S2,
+                                           AIRSPEED_TAU_S)
+        return round((float(go.length_m[0]) + lost) / va, 1)
     c = snap.convoy
     vg = c.cruise_speed_m_s
     if route is not None and not (c.holding or c.arrived) and 0.0 < vg < va:
