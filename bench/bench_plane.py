@@ -12,7 +12,10 @@ after the team formed:
 * per dispatch: the planner's predicted ``T_i`` (to the threat, inspect, back at ``Va``) and the
   flown time from the decision until the UAV is an escort again;
 * fuel imbalance (figure14-plane) and the convoy's closest approach to a keep-out circle
-  (figure12-plane).
+  (figure12-plane);
+* how long after the last take-off the first team formed (``--formations nearest matched``
+  compares a fresh static schedule started now with one matched to the planes), and per
+  dispatch the predicted outbound against the flown phases (stderr).
 
 Real ArduPlane needs ``ARDUPILOT_SITL_BIN`` (and ``ARDUPILOT_SITL_DEFAULTS``) and a network
 namespace: run the bench as ``unshare -rn sh -c 'ip link set lo up && python3 -m
