@@ -12,7 +12,10 @@ after the team formed:
 * per dispatch: the planner's predicted ``T_i`` (to the threat, inspect, back at ``Va``) and the
   flown time from the decision until the UAV is an escort again;
 * fuel imbalance (figure14-plane) and the convoy's closest approach to a keep-out circle
-  (figure12-plane).
+  (figure12-plane);
+* how long after the last take-off the first team formed (``--formations nearest matched``
+  compares a fresh static schedule started now with one matched to the planes), and per
+  dispatch the predicted outbound against the flown phases (stderr).
 
 Real ArduPlane needs ``ARDUPILOT_SITL_BIN`` (and ``ARDUPILOT_SITL_DEFAULTS``) and a network
 namespace: run the bench as ``unshare -rn sh -c 'ip link set lo up && python3 -m
@@ -37,6 +40,7 @@ from typing import Any
 
 from gcs.commands.run import check_flyable, run_fast
 from gcs.planner import dispatch as pd
+from gcs.planner import plane_times
 from gcs.scenario import load_scenario
 from gcs.station import plane_guidance
 from gcs.station.flown import run_flown
@@ -60,19 +64,39 @@ class PlaneSampler:
     _open: dict[str, tuple[str, float, float]] = field(default_factory=dict)
     _seen_decisions: int = 0
     mission: Mission | None = None  # the last one seen: its UAVs' end (landed, where)
+    # per dispatch (threat id): predicted outbound (s) and the flown phase times (s after the
+    # decision: inspection start, return start)
+    phases: dict[str, dict[str, float]] = field(default_factory=dict)
+    up_s: float | None = None  # first tick with every UAV up (none launching)
+    formed_s: float | None = None  # first tick the first team had formed
 
     def __call__(self, m: Mission, now_s: float) -> None:
         self.mission = m
         self.turn_radius_m = m.config.turn_radius_m
+        if self.up_s is None and all(u.role not in (UavRole.LAUNCHING, UavRole.STANDBY)
+                                     for u in m.uavs.values()):
+            self.up_s = m.time_s
+        if self.formed_s is None and m.team_formed:
+            self.formed_s = m.time_s
         for d in m.decisions[self._seen_decisions:]:
             cost = next((c for c in d.costs if c.uav_id == d.chosen_uav_id), None)
             if d.chosen_uav_id is not None and cost is not None:
                 self._open[d.chosen_uav_id] = (d.threat_id, d.time_s, cost.time_to_clear_s)
                 self.straight_s[d.threat_id] = _straight_t_i(m, d.chosen_uav_id, d.threat_id)
+                self.phases[d.threat_id] = {
+                    "out_pred": _outbound_s(m, d.chosen_uav_id, d.threat_id),
+                    "t_pred": cost.time_to_clear_s}
         self._seen_decisions = len(m.decisions)
         for uid, (tid, t0, predicted) in list(self._open.items()):
+            ph = self.phases.setdefault(tid, {})
+            role = m.uavs[uid].role
+            if role == UavRole.INSPECTING and "inspect" not in ph:
+                ph["inspect"] = m.time_s - t0
+            if role == UavRole.RETURNING and "return" not in ph:
+                ph["return"] = m.time_s - t0
             if m.uavs[uid].role == UavRole.ESCORTING:
                 self.dispatches.append((tid, t0, predicted, m.time_s - t0))
+                self.phases.setdefault(tid, {})["flown"] = m.time_s - t0
                 del self._open[uid]
         if not m.team_formed:
             return  # joining or re-phasing: not yet held to the slot
@@ -120,6 +144,28 @@ class PlaneSampler:
         self._open.clear()
 
 
+def _outbound_s(m: Mission, uav_id: str, threat_id: str) -> float:
+    """The planner's outbound time (decision until the inspection starts) of this dispatch."""
+    tel, threat = m.uavs[uav_id].tel, m.threats[threat_id]
+    if tel is None:
+        return math.nan
+    timing = plane_guidance.dispatch_timing(m.config, m.plane.limits)
+    go = plane_times.outbound([[tel.position.x_m, tel.position.y_m]], [tel.heading_rad],
+                              (threat.position.x_m, threat.position.y_m), timing)
+    return float(go.length_m[0]) / m.config.dash_speed_m_s
+
+
+def _phase_text(phases: dict[str, dict[str, float]], insp_s: float) -> str:
+    """Per dispatch: outbound / back, predicted -> flown (s)."""
+    out = []
+    for tid, ph in phases.items():
+        op, tp = ph.get("out_pred", math.nan), ph.get("t_pred", math.nan)
+        fi, fr = ph.get("inspect", math.nan), ph.get("return", math.nan)
+        out.append(f"{tid}: out {op:.1f}->{fi:.1f} insp {insp_s:.1f}->{fr - fi:.1f} "
+                   f"back {tp - op - insp_s:.1f}->{ph.get('flown', math.nan) - fr:.1f}")
+    return "; ".join(out)
+
+
 def _straight_t_i(m: Mission, uav_id: str, threat_id: str) -> float:
     """The chapter's T_i (straight lines at Va) for this dispatch, from where the UAV is now."""
     route, tel, threat = m.convoy.planner, m.uavs[uav_id].tel, m.threats[threat_id]
@@ -138,20 +184,22 @@ class EscortMethod:
     """A tick hook that sets how escorts are flown (plane_guidance.CIRCLES or LOOK_AHEAD)."""
 
     method: str
+    formation: str = plane_guidance.MATCHED
 
     def __call__(self, m: Mission, now_s: float) -> None:
         m.plane.escort = self.method
+        m.plane.formation = self.formation
 
 
 async def fly(name: str, backend: str, speedup: float, out: Path,
               method: str = plane_guidance.CIRCLES, scenarios_dir: Path | None = None,
-              ) -> dict[str, Any]:
+              formation: str = plane_guidance.MATCHED) -> dict[str, Any]:
     """Fly ``scenarios_dir/name.toml`` (default: the shipped scenarios) end to end."""
     scenario = load_scenario((scenarios_dir or ROOT / "scenarios") / f"{name}.toml")
     out.mkdir(parents=True, exist_ok=True)
     (out / "m.sqlite").unlink(missing_ok=True)
     sampler = PlaneSampler()
-    escort = EscortMethod(method)
+    escort = EscortMethod(method, formation)
     if backend == "fast":  # in-process planes (the built-in simulator's physics), no MAVLink
 
         def hooks(m: Mission, now_s: float) -> None:
@@ -185,6 +233,10 @@ async def fly(name: str, backend: str, speedup: float, out: Path,
         "ti_pairs": [(t, round(sampler.straight_s.get(t, math.nan), 1), round(p, 1),
                       None if f is None else round(f, 1))
                      for t, _, p, f in sampler.dispatches],
+        "formed_after_up_s": (sampler.formed_s - sampler.up_s
+                              if sampler.formed_s is not None and sampler.up_s is not None
+                              else math.nan),
+        "phases": _phase_text(sampler.phases, scenario.dispatch.inspection_time_s),
         "threats_cleared": summary["threats_cleared"],
         "threats_persistent": summary["threats_persistent"],
         "threats_total": summary["threats_total"],
@@ -198,6 +250,7 @@ async def fly(name: str, backend: str, speedup: float, out: Path,
 
 
 ROWS = [
+    ("formed_after_up_s", "team formed after the last take-off (s)", "{:.1f}"),
     ("coverage", "coverage fraction", "{:.3f}"),
     ("longest_gap_s", "longest gap (s)", "{:.1f}"),
     ("radius_err_mean_pct", "radius error mean (% of R)", "{:.1f}"),
@@ -236,6 +289,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--methods", nargs="*", default=[plane_guidance.CIRCLES],
                         choices=[plane_guidance.CIRCLES, plane_guidance.LOOK_AHEAD],
                         help="how escorts are flown (compare both with both names)")
+    parser.add_argument("--formations", nargs="*", default=[plane_guidance.MATCHED],
+                        choices=[plane_guidance.MATCHED, plane_guidance.NEAREST],
+                        help="how a fresh static schedule is started (compare both)")
     parser.add_argument("--keep", type=Path, default=None,
                         help="keep each run's report in KEEP/<scenario>-<backend>-<run>")
     args = parser.parse_args(argv)
@@ -243,21 +299,25 @@ def main(argv: list[str] | None = None) -> int:
     if "ardupilot" in backends and not os.environ.get("ARDUPILOT_SITL_BIN"):
         print("ARDUPILOT_SITL_BIN is not set: real ArduPlane left out", file=sys.stderr)
         backends.remove("ardupilot")
-    columns = [(b, meth) for meth in args.methods for b in backends]
+    columns = [(b, meth, form) for form in args.formations for meth in args.methods
+               for b in backends]
     for name in args.scenarios:
-        results: dict[tuple[str, str], list[dict[str, Any]]] = {}
-        for backend, method in columns:
+        results: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
+        for backend, method, formation in columns:
             for i in range(args.runs):
                 with tempfile.TemporaryDirectory(prefix="bench-plane-") as tmp:
                     out = Path(tmp) if args.keep is None else (
-                        args.keep / f"{name}-{backend}-{method}-{i + 1}")
-                    r = asyncio.run(fly(name, backend, args.speedup, out, method))
-                results.setdefault((backend, method), []).append(r)
-                print(f"# {name} {backend} {method} run {i + 1}: T_i (threat, straight-line, "
-                      f"predicted, flown) {r['ti_pairs']} phase {r['phase']}; links lost "
-                      f"{r['links_lost']}; end of flight {r['landings']}", file=sys.stderr)
+                        args.keep / f"{name}-{backend}-{method}-{formation}-{i + 1}")
+                    r = asyncio.run(fly(name, backend, args.speedup, out, method,
+                                        formation=formation))
+                results.setdefault((backend, method, formation), []).append(r)
+                print(f"# {name} {backend} {method} {formation} run {i + 1}: T_i (threat, "
+                      f"straight-line, predicted, flown) {r['ti_pairs']} phase {r['phase']}; "
+                      f"phases {r['phases']}; formed {r['formed_after_up_s']:.1f} s after the "
+                      f"last take-off; links lost {r['links_lost']}; end of flight "
+                      f"{r['landings']}", file=sys.stderr)
         print(f"\n### {name} (median of {args.runs} run(s), speed-up {args.speedup:g})\n")
-        print("| measure | " + " | ".join(f"{b} {meth}" for b, meth in columns)
+        print("| measure | " + " | ".join(f"{b} {meth} {form}" for b, meth, form in columns)
               + " | ratio last / first |")
         print("|---|" + "---|" * (len(columns) + 1))
         for key, label, fmt in ROWS:

@@ -37,11 +37,12 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from gcs.geo import EnuPoint
-from gcs.planner import plane_times
+from gcs.planner import plane_speed, plane_times
 from gcs.planner.dubins import Turn
 from gcs.planner.moving import MovingSchedule
 from gcs.planner.plane_times import PlaneTiming
 from gcs.planner.static import StaticSchedule
+from gcs.station import plane_l1
 from gcs.station.state import UavRole
 from gcs.vehicles.base import FlightLimits, LoiterSetpoint, PositionVelocitySetpoint, Setpoint
 
@@ -51,6 +52,7 @@ if TYPE_CHECKING:
 
 SLOT_TIME_CONSTANT_S = 8.0  # airspeed change per metre of slot error: 1 / this
 ON_CIRCLE_FRAC = 0.3  # the slot is held by airspeed within this fraction of R of the circle
+FORMED_RADIUS_FRAC = 0.03  # formed: on the circle to this fraction of R (issue 10: within 5 %)
 SPEED_MARGIN_M_S = 1.5  # commanded airspeeds keep this far inside the airframe's limits
 INSPECTION_LOITER_FRAC = 0.7  # the inspection circle's radius as a share of the inspection radius
 REJOIN_LOITER_FRAC = 0.6  # a returning plane circles the convoy's point at this share of r
@@ -61,6 +63,10 @@ RADIUS_TRIM_TIME_S = 15.0
 RADIUS_TRIM_MAX_FRAC = 0.2
 REJOIN_REFRESH_S = 1.0  # a returning plane's aim is recomputed this often (13 ms each)
 RADIUS_RESEND_M = 1.0  # a trimmed radius is rounded to this (fewer repositions)
+# ArduPlane's airspeed response (TECS, measured on real SITL; sitl.physics_model.PlaneParams)
+AIRSPEED_ACCEL_M_S2 = 0.7
+AIRSPEED_TAU_S = 3.0
+INSPECTION_MIN_COMMAND_M = 2.0  # ArduPlane reads DO_REPOSITION's radius only when positive
 
 
 @dataclass(frozen=True)
@@ -147,6 +153,8 @@ def on_circle(circle: Circle, here: EnuPoint) -> bool:
 CIRCLES = "circles"  # the chosen way: ArduPlane's loiter on the reference's circle
 LOOK_AHEAD = "look-ahead"  # the measured alternative: a point LOOK_AHEAD_S ahead on it
 LOOK_AHEAD_S = 3.0
+MATCHED = "matched"  # a fresh static schedule's phase matched to the planes (plane_formation)
+NEAREST = "nearest"  # the schedule started now, each slot to the nearest plane
 
 
 @dataclass
@@ -195,6 +203,20 @@ def escort_circle(m: Mission, uav_id: str) -> tuple[Circle, EnuPoint] | None:
     return None
 
 
+def formed_on_circle(m: Mission, uav_id: str, here: EnuPoint) -> bool:
+    """A plane has formed only once it is on its reference's circle to
+    :data:`FORMED_RADIUS_FRAC` of its radius: a plane matched to its slot
+    (:mod:`gcs.station.plane_formation`) is within the formation tolerance of its reference
+    while it is still converging onto the circle (6 m off a 120 m orbit, fast path)."""
+    found = escort_circle(m, uav_id)
+    if found is None:
+        return True  # on top of the convoy: no circle
+    circle = found[0]
+    off_m = abs(math.hypot(here.x_m - circle.center_x_m, here.y_m - circle.center_y_m)
+                - circle.radius_m)
+    return off_m <= FORMED_RADIUS_FRAC * circle.radius_m
+
+
 def moving_turn(schedule: MovingSchedule, k: int, t_s: float) -> Turn | None:
     """Which way UAV ``k``'s weave turns at ``t_s`` (None on top of the convoy: no turns)."""
     period = schedule.protection.meeting_period_s
@@ -209,24 +231,49 @@ def moving_turn(schedule: MovingSchedule, k: int, t_s: float) -> Turn | None:
 def inspection_loiter_radius_m(config: MissionConfig, envelope: PlaneEnvelope,
                                speed_m_s: float) -> float:
     """A circle over the threat that stays inside the inspection radius (so the camera keeps
-    the threat in view), but never tighter than the plane can fly at ``speed_m_s``."""
+    the threat in view), but never tighter than the plane can fly at ``speed_m_s`` (its bank
+    limit and, with an L1 controller, the smallest circle its loiter flies): the circle
+    *flown* (:func:`inspection_command_radius_m` is the one to command for it)."""
+    lim = envelope.limits
+    l1_min = (0.0 if lim is None or lim.l1_period_s is None
+              else RADIUS_MARGIN * plane_l1.min_flown_radius_m(speed_m_s, lim.l1_period_s))
     return max(INSPECTION_LOITER_FRAC * config.inspection_radius_m,
-               envelope.min_radius_m(speed_m_s))
+               envelope.min_radius_m(speed_m_s), l1_min)
+
+
+def inspection_command_radius_m(config: MissionConfig, envelope: PlaneEnvelope,
+                                speed_m_s: float, alt_m: float) -> float:
+    """The radius to command for the inspection circle: with an L1 controller (ArduPlane)
+    the one its loiter flies as :func:`inspection_loiter_radius_m` at ``alt_m`` above home
+    (the closed form of :mod:`gcs.station.plane_l1`: about 25 m for 49 m at 22 m/s, 684 m
+    above sea level); the circle itself for a plane that flies what it is told."""
+    flown = inspection_loiter_radius_m(config, envelope, speed_m_s)
+    lim = envelope.limits
+    if lim is None or lim.l1_period_s is None:
+        return flown
+    cmd = plane_l1.command_radius_m(flown, speed_m_s, config.home_alt_amsl_m + alt_m,
+                                    lim.l1_period_s)
+    return flown if cmd is None else max(cmd, INSPECTION_MIN_COMMAND_M)
 
 
 def dispatch_timing(config: MissionConfig, limits: FlightLimits | None) -> PlaneTiming:
     """What a plane flies on a dispatch, for the planner's ``T_i`` / ``S_j``
-    (:mod:`gcs.planner.plane_times`): its tightest turn at ``Va`` (``R_min`` from its own
-    limits; 0 when it reports none), the inspection radius and loiter circle flown by
-    :func:`plane_setpoint`, and the camera radius within which it is back over the convoy."""
+    (:mod:`gcs.planner.plane_times`): its tightest turn at ``Va`` from its own limits (the
+    larger of ``R_min`` at its bank limit and its L1 controller's turn as flown,
+    :func:`gcs.station.plane_l1.capture_turn_radius_m`; 0 when it reports none), the
+    inspection radius and loiter circle flown by :func:`plane_setpoint`, the camera radius
+    within which it is back over the convoy, and the distance an escort at ``v`` loses
+    speeding up to ``Va`` (:mod:`gcs.planner.plane_speed`)."""
     envelope = PlaneEnvelope.of(config, limits)
     speed = envelope.clamp(config.dash_speed_m_s)
     return PlaneTiming(
-        turn_radius_m=0.0 if limits is None else limits.min_turn_radius_m(speed),
+        turn_radius_m=0.0 if limits is None else plane_l1.capture_turn_radius_m(limits, speed),
         inspection_radius_m=config.inspection_radius_m,
         loiter_radius_m=inspection_loiter_radius_m(config, envelope, speed),
         loiter_clockwise=INSPECTION_CLOCKWISE,
         capture_radius_m=config.camera_radius_m,
+        speed_up_lost_m=plane_speed.speed_up_lost_m(
+            min(config.cruise_speed_m_s, speed), speed, AIRSPEED_ACCEL_M_S2, AIRSPEED_TAU_S),
     )
 
 
@@ -255,7 +302,7 @@ def plane_setpoint(m: Mission, uav: UavRecord, envelope: PlaneEnvelope) -> Setpo
     if uav.role in (UavRole.DISPATCHED, UavRole.INSPECTING) and threat is not None:
         # at Va also while it inspects: it leaves at Va (no slowing down and speeding up again)
         speed = envelope.clamp(cfg.dash_speed_m_s)
-        radius = inspection_loiter_radius_m(cfg, envelope, speed)
+        radius = inspection_command_radius_m(cfg, envelope, speed, alt)
         p = threat.position
         return LoiterSetpoint(EnuPoint(p.x_m, p.y_m, alt), radius, INSPECTION_CLOCKWISE, speed)
     if uav.role == UavRole.RETURNING:
@@ -312,6 +359,9 @@ class PlaneState:
     trims: dict[str, RadiusTrim] = field(default_factory=dict)
     rejoin_aims: dict[str, tuple[float, EnuPoint]] = field(default_factory=dict)  # (when, aim)
     escort: str = CIRCLES  # or LOOK_AHEAD (bench_plane measures both on real ArduPlane)
+    # a fresh static schedule: started to match where the planes are (plane_formation), or
+    # NEAREST (each slot to the nearest plane, as copters; bench_plane's baseline)
+    formation: str = MATCHED
 
 
 def _look_ahead(m: Mission, uav_id: str, alt_m: float, speed_m_s: float) -> Setpoint:
