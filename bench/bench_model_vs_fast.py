@@ -3,7 +3,8 @@
 Run through ``python3 -m bench.bench_exact --compare --seeds N [--first S] [engine flags]``:
 each scenario is one task (:func:`gcs.evaluation.modelcheck.compare_row`: two fast runs, the
 chapter's and the model optimum's assignment replayed, and the model from the fast run's
-formation fuel).
+formation fuel, with the chapter's fuel, the station's in closed form, and as flown: see
+:mod:`gcs.evaluation.modelcheck`).  The optimum replayed is the ``flown`` model's.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import json
 import statistics
 from typing import Any
 
-from gcs.evaluation.modelcheck import compare_row
+from gcs.evaluation.modelcheck import VARIANTS, compare_row
 
 
 def _pct(x: float) -> str:
@@ -21,30 +22,47 @@ def _pct(x: float) -> str:
 
 
 def summary(rows: list[dict[str, Any]]) -> str:
-    out = ["| UAVs | runs | model max fuel / fast: median | min | max | within 5 % | "
+    out = ["| UAVs | model fuel | runs | model max fuel / fast: median | min | max | within 5 % | "
            "per-UAV fuel diff: median abs | same uninspected | same (threat, UAV) sequence | "
-           "first difference at decision: median | fast: chapter / model optimum replayed: "
-           "median | worst | best | optimum's UAV not a station candidate (decisions) |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+           "first difference at decision: median | same sequence up to relabelling | "
+           "first difference up to relabelling: median |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for uavs in sorted({r["uavs"] for r in rows}):
         sub = [r for r in rows if r["uavs"] == uavs]
-        ratio = [r["model"]["max_fuel_kg"] / r["fast"]["max_fuel_kg"] for r in sub]
-        per = [abs(m / f - 1) for r in sub for m, f in zip(r["model"]["fuel_used_kg"],
-                                                            r["fast"]["fuel_used_kg"],
-                                                            strict=True)]
-        within = sum(abs(x - 1) <= 0.05 for x in ratio)
-        same_u = sum(r["model"]["uninspected"] == r["fast"]["uninspected"] for r in sub)
-        same_seq = sum(r["first_difference"] is None for r in sub)
-        firsts = [r["first_difference"] for r in sub if r["first_difference"] is not None]
+        for variant in VARIANTS:
+            m = [r[variant] for r in sub]
+            ratio = [v["max_fuel_kg"] / r["fast"]["max_fuel_kg"] for v, r in zip(m, sub,
+                                                                                 strict=True)]
+            per = [abs(a / b - 1) for v, r in zip(m, sub, strict=True)
+                   for a, b in zip(v["fuel_used_kg"], r["fast"]["fuel_used_kg"], strict=True)]
+            within = sum(abs(x - 1) <= 0.05 for x in ratio)
+            same_u = sum(v["uninspected"] == r["fast"]["uninspected"] for v, r in zip(m, sub,
+                                                                                     strict=True))
+            cells = []
+            for key in ("first_difference", "first_difference_relabelled"):
+                firsts = [v[key] for v in m if v[key] is not None]
+                cells += [f"{len(m) - len(firsts)}/{len(m)}",
+                          f"{statistics.median(firsts) if firsts else '-'}"]
+            out.append(
+                f"| {uavs} | {variant} | {len(sub)} | {statistics.median(ratio):.4f} | "
+                f"{min(ratio):.4f} | {max(ratio):.4f} | {within}/{len(sub)} | "
+                f"{_pct(statistics.median(per))[1:]} | {same_u}/{len(sub)} | "
+                + " | ".join(cells) + " |")
+    out += ["", "| UAVs | runs | escort fuel rate flown / Q(Vg): median | min | max | convoy "
+            "arrival after formation, s: median | min | max | fast: chapter / model optimum "
+            "replayed: median | worst | best | optimum's UAV not a station candidate "
+            "(decisions) |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for uavs in sorted({r["uavs"] for r in rows}):
+        sub = [r for r in rows if r["uavs"] == uavs]
+        esc = [r["fast"]["escort_rate_kg_s"] / r["chapter"]["q_escort_kg_s"] for r in sub]
+        arr = [r["fast"]["convoy_arrival_after_formed_s"] for r in sub]
         rep = [r["fast"]["max_fuel_kg"] / r["optimum_on_fast"]["max_fuel_kg"] for r in sub
                if r["optimum_on_fast"]["uninspected"] == r["fast"]["uninspected"]]
         miss = sum(r["optimum_on_fast"]["not_candidate"] for r in sub)
         decs = sum(r["optimum_on_fast"]["decisions"] for r in sub)
         out.append(
-            f"| {uavs} | {len(sub)} | {statistics.median(ratio):.4f} | {min(ratio):.4f} | "
-            f"{max(ratio):.4f} | {within}/{len(sub)} | {_pct(statistics.median(per))[1:]} | "
-            f"{same_u}/{len(sub)} | {same_seq}/{len(sub)} | "
-            f"{statistics.median(firsts) if firsts else '-'} | "
+            f"| {uavs} | {len(sub)} | {statistics.median(esc):.4f} | {min(esc):.4f} | "
+            f"{max(esc):.4f} | {statistics.median(arr):.1f} | {min(arr):.1f} | {max(arr):.1f} | "
             f"{statistics.median(rep):.4f} | {max(rep):.4f} | {min(rep):.4f} "
             f"({len(rep)} runs with the same uninspected) | {miss}/{decs} |")
     return "\n".join(out)

@@ -123,19 +123,24 @@ class _Bound:
         returning = sum(u.role == RET for u in st.uavs)
         if returning and entries:  # a returning UAV may start its next trip next to a threat
             work -= sum(sorted(entries)[-returning:])
-        qa, qg = s.q_dispatch_kg_s, s.q_escort_kg_s
+        qa, qg, qh = s.q_dispatch_kg_s, s.q_escort_kg_s, s.q_hover_kg_s
         t = st.t
         if lost != inc_uninspected or qa < qg:
             return lost, -math.inf
-        t_lb = s.arrival_s
+        t_lb = s.end_s
         for u in st.uavs:
             if u.role in (DIS, INS):
                 t_lb = max(t_lb, u.busy_until_s)
         horizon = t_lb - t
+        tau = s.inspection_time_s
+        # hovers still to come, all of them flown (same uninspected count): the open threats'
+        hover_sum = tau * len(entries)
+        future_hover = min(0.0, qh - qg) * hover_sum  # a UAV may fly all of them (if qh < qg)
         per_uav, commit_sum, slack_sum = [], 0.0, 0.0
         if fuel is None:
             fuel = [st.fuel_at(u, t) for u in st.uavs]
         for u, f in zip(st.uavs, fuel, strict=True):
+            h = 0.0  # its present hover still to fly
             if u.role == ESC:
                 c = b = 0.0
             elif u.role == RET:
@@ -143,12 +148,15 @@ class _Bound:
             else:
                 b = u.busy_until_s - t
                 c = min(b + self.offset_s[u.threat], horizon)
-            base = f + qg * horizon
-            per_uav.append(base + (qa - qg) * c)
+                h = min(tau, b)
+            hover_sum += h
+            base = f + qg * horizon + (qh - qg) * h + future_hover
+            per_uav.append(base + (qa - qg) * (c - h))
             commit_sum += c
             slack_sum += c - b
-        extra = commit_sum + max(0.0, work - slack_sum)
-        mean = (sum(per_uav) - (qa - qg) * commit_sum + (qa - qg) * extra) / len(per_uav)
+        extra = commit_sum + max(0.0, work - slack_sum)  # <= the team's time away, hovers in
+        mean = (sum(f for f in fuel) + len(fuel) * qg * horizon + (qa - qg) * (extra - hover_sum)
+                + (qh - qg) * hover_sum) / len(per_uav)
         if per_uav_only is not None:
             return per_uav[per_uav_only]
         if mean_only:

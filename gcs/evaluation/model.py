@@ -75,8 +75,13 @@ class ModelScenario:
     keep_out_radius_m: float
     min_escorts_remaining: int
     policy: str = "P"  # the chapter's rule: "P" (P where certified, else P1) or "P1"
+    # the fuel as flown (issue 13, predicting the station); None / 0: the chapter's Q(Vg), Q(Va)
+    escort_rate_kg_s: float | None = None  # an escort's rate (the chapter: Q(Vg))
+    hover_rate_kg_s: float | None = None  # hovering over a threat (the chapter: Q(Va))
+    end_lag_s: float = 0.0  # the mission ends no earlier than the convoy's arrival + this
     q_dispatch_kg_s: float = field(init=False)
     q_escort_kg_s: float = field(init=False)
+    q_hover_kg_s: float = field(init=False)
     threat_arc_m: tuple[float, ...] = field(init=False)
     threat_offset_m: tuple[float, ...] = field(init=False)
     detect_s: tuple[float, ...] = field(init=False)
@@ -87,8 +92,17 @@ class ModelScenario:
             np.array([self.dash_speed_m_s, self.convoy_speed_m_s]), self.weight_kg,
             self.altitude_m))
         set_ = object.__setattr__
+        for name, value in (("escort_rate_kg_s", self.escort_rate_kg_s),
+                            ("hover_rate_kg_s", self.hover_rate_kg_s)):
+            if value is not None and not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be a positive number of kg/s, got {value}.")
+        if not (math.isfinite(self.end_lag_s) and self.end_lag_s >= 0.0):
+            raise ValueError(f"end_lag_s must be a finite number >= 0, got {self.end_lag_s}.")
         set_(self, "q_dispatch_kg_s", float(rates[0]))
-        set_(self, "q_escort_kg_s", float(rates[1]))
+        set_(self, "q_escort_kg_s", float(rates[1]) if self.escort_rate_kg_s is None
+             else float(self.escort_rate_kg_s))
+        set_(self, "q_hover_kg_s", float(rates[0]) if self.hover_rate_kg_s is None
+             else float(self.hover_rate_kg_s))
         if len(self.threats_m):
             arc, off = self.route.project(self.threats_m)
         else:
@@ -109,9 +123,16 @@ class ModelScenario:
         """When the convoy reaches the route's end."""
         return self.route.length_m / self.convoy_speed_m_s
 
+    @property
+    def end_s(self) -> float:
+        """The earliest end of the mission: the convoy's arrival plus ``end_lag_s``."""
+        return self.arrival_s + self.end_lag_s
+
     @classmethod
     def from_scenario(cls, scenario: Scenario, start_fuel_kg: Any = None,
-                      policy: str | None = None) -> ModelScenario:
+                      policy: str | None = None, **flown: Any) -> ModelScenario:
+        """``flown``: ``escort_rate_kg_s``, ``hover_rate_kg_s``, ``end_lag_s`` (the fuel and
+        end as the station flies them, :mod:`gcs.evaluation.modelcheck`)."""
         cfg = config_from_scenario(scenario)
         n = len(cfg.uav_ids)
         fuel = (0.0,) * n if start_fuel_kg is None else tuple(float(f) for f in start_fuel_kg)
@@ -128,7 +149,7 @@ class ModelScenario:
             inspection_time_s=cfg.inspection_time_s,
             safety_margin_s=cfg.dispatch_safety_margin_s, keep_out_radius_m=cfg.keep_out_radius_m,
             min_escorts_remaining=cfg.min_escorts_remaining,
-            policy=policy or cfg.policy,
+            policy=policy or cfg.policy, **flown,
         )  # fmt: skip
 
 
@@ -203,11 +224,15 @@ class ModelState:
         f = (t - t0) / (t1 - t0)
         return x0 + f * (x1 - x0), y0 + f * (y1 - y0)
 
-    def rate(self, role: int) -> float:
-        return self.s.q_escort_kg_s if role == ESC else self.s.q_dispatch_kg_s
-
     def fuel_at(self, u: Uav, t: float) -> float:
-        return u.fuel_kg + self.rate(u.role) * (t - u.t_fuel_s)
+        s = self.s
+        if u.role == ESC:
+            return u.fuel_kg + s.q_escort_kg_s * (t - u.t_fuel_s)
+        if u.role == RET:
+            return u.fuel_kg + s.q_dispatch_kg_s * (t - u.t_fuel_s)
+        over = max(u.leg[5], u.t_fuel_s)  # dispatched: at Va to the threat, then the hover
+        return (u.fuel_kg + s.q_dispatch_kg_s * (min(t, over) - u.t_fuel_s)
+                + s.q_hover_kg_s * max(0.0, t - over))
 
     def _set(self, i: int, t: float, role: int, **kw: Any) -> None:
         u = self.uavs[i]
@@ -228,6 +253,8 @@ class ModelState:
                 nxt = min(nxt, u.busy_until_s)
         if self.t < s.arrival_s:
             nxt = min(nxt, s.arrival_s)
+        elif self.t < s.end_s:
+            nxt = min(nxt, s.end_s)
         return nxt
 
     def advance(self) -> pd.DispatchDecision | None:
@@ -237,8 +264,8 @@ class ModelState:
         while True:
             t = self.next_event_s()
             open_ = any(st in (WAITING, ASSIGNED) for st in self.states)
-            if math.isinf(t) or (self.t >= s.arrival_s and not open_ and t > self.t):
-                self._finish(max(self.t, s.arrival_s))
+            if math.isinf(t) or (self.t >= s.end_s and not open_ and t > self.t):
+                self._finish(max(self.t, s.end_s))
                 return None
             self.t = t
             pending = False
@@ -259,7 +286,7 @@ class ModelState:
                 self.decision = dec
                 return dec
             self._overrun()
-            if t >= s.arrival_s and not any(st in (WAITING, ASSIGNED) for st in self.states):
+            if t >= s.end_s and not any(st in (WAITING, ASSIGNED) for st in self.states):
                 self._finish(t)
                 return None
 
