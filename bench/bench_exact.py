@@ -13,6 +13,7 @@ cluster with ``--address``, or a multi-process cluster this bench starts (``--sp
     python3 -m bench.bench_exact --regret --seeds 100 # the chapter's per-decision regret
     python3 -m bench.bench_exact --validate           # exact solvers against brute force
     python3 -m bench.bench_exact --compare --seeds 100 # the model against the fast path
+    python3 -m bench.bench_exact --compare --causes --seeds 2  # what each station quantity weighs
 """
 
 from __future__ import annotations
@@ -171,6 +172,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--regret", action="store_true")
     ap.add_argument("--validate", action="store_true")
     ap.add_argument("--compare", action="store_true", help="the model against the fast path")
+    ap.add_argument("--causes", action="store_true",
+                    help="with --compare: the model with the station's quantities added in turn")
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--jsonl", type=Path, default=None,
@@ -204,9 +207,12 @@ def main(argv: list[str] | None = None) -> int:
     elif args.regret:
         _regret(args)
     elif args.compare:
-        from bench.bench_model_vs_fast import compare
+        from bench.bench_model_vs_fast import causes, compare
 
-        compare(args)
+        if args.causes:
+            causes(args)
+        else:
+            compare(args)
     else:
         _table(args)
     return 0

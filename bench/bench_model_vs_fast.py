@@ -14,7 +14,7 @@ import json
 import statistics
 from typing import Any
 
-from gcs.evaluation.modelcheck import VARIANTS, compare_row
+from gcs.evaluation.modelcheck import VARIANTS, cause_ladder, compare_row
 
 
 def _pct(x: float) -> str:
@@ -79,3 +79,25 @@ def compare(args: argparse.Namespace) -> None:
     print(summary(rows))
     if args.json:
         args.json.write_text(json.dumps(rows), encoding="utf-8")
+
+
+def causes(args: argparse.Namespace) -> None:
+    """Per scenario: the model's max fuel / the fast path's as the station's quantities are
+    added one at a time, and the first decision's T_i on both sides."""
+    from bench.bench_exact import _engine, _load, _sweep, _tasks
+
+    load0 = _load()
+    rows, wall = _sweep(cause_ladder, _tasks(args), args)
+    rows.sort(key=lambda r: (r["seed"], r["uavs"]))
+    print(f"causes, {len(rows)} scenarios; {_engine(args)}; wall {wall:.0f} s; {load0} at the "
+          f"start, {_load()} at the end")
+    steps = [s["step"] for s in rows[0]["ladder"]]
+    print("| seed | UAVs | " + " | ".join(steps) + " | first decision T_i, s: fast (sent) | "
+          "model (sent) |")
+    print("|---" * (len(steps) + 4) + "|")
+    for r in rows:
+        ratios = " | ".join(f"{s['ratio']:.4f}" for s in r["ladder"])
+        fast_t = ", ".join(f"{t:.2f}" for t in r["fast_first_t_s"])
+        model_t = ", ".join(f"{t:.2f}" for t in r["model_first_t_s"])
+        print(f"| {r['seed']} | {r['uavs']} | {ratios} | {fast_t} ({r['fast_first_uav']}) | "
+              f"{model_t} ({r['model_first_uav']}) |")

@@ -37,7 +37,7 @@ import numpy as np
 
 from gcs.evaluation.exact import solve
 from gcs.evaluation.fastrun import RunOutcome, fly, outcome_of, prepare
-from gcs.evaluation.model import ModelScenario, play
+from gcs.evaluation.model import ModelScenario, ModelState, play
 from gcs.evaluation.scenarios import random_scenario
 from gcs.planner.dispatch import DispatchDecision
 from gcs.scenario import Scenario
@@ -56,6 +56,8 @@ class Flown:
     arrived_s: float | None = None  # the convoy's arrival, on the mission clock
     escort_fuel_kg: float = 0.0
     escort_time_s: float = 0.0
+    first_times_s: dict[str, float] = field(default_factory=dict)  # T_i of the first decision
+    first_uav: str = ""  # the UAV the first decision sent
 
     @property
     def escort_rate_kg_s(self) -> float:
@@ -92,6 +94,10 @@ def fast_run(scenario: Scenario, by_threat: dict[int, str] | None = None
             flown.formed_fuel_kg.update({u.uav_id: u.fuel_used_kg for u in mission.uavs.values()})
         if flown.arrived_s is None and mission.convoy.arrived:
             flown.arrived_s = mission.time_s
+        if not flown.first_uav and mission.decisions:
+            first = mission.decisions[0]
+            flown.first_uav = first.chosen_uav_id or "-"
+            flown.first_times_s.update({c.uav_id: c.time_to_clear_s for c in first.costs})
 
     def observed_integration() -> None:  # each escort's fuel and time, once the team formed
         samples = [(s[0], s[0].fuel_used_kg, s[3]) for s in mission._fuel_samples
@@ -194,3 +200,42 @@ def compare_row(task: tuple[int, int]) -> dict[str, Any]:
                               "not_candidate": misses, "decisions": len(replay.assignments)}
     row["wall_s"] = time.perf_counter() - t0
     return row
+
+
+def cause_ladder(task: tuple[int, int]) -> dict[str, Any]:
+    """One fast run and the model from its formation with the station's quantities added one
+    at a time (each step keeps the ones before): how much each cause weighs in the max fuel.
+    Also the first decision's ``T_i`` per UAV on both sides (the start state's difference)."""
+    seed, uavs = task
+    sc = random_scenario(seed, uavs)
+    fast, flown, _ = fast_run(sc)
+    ids = list(flown.formed_fuel_kg)
+    base = model_scenario(sc, flown, "chapter")
+    cfg = config_from_scenario(sc)
+    cruise, hover = cfg.fuel_rates_kg_s(np.array([cfg.cruise_speed_m_s, 0.0]),
+                                        np.array([cfg.escort_altitude_m] * 2)).tolist()
+    lag = model_scenario(sc, flown, "flown").end_lag_s
+    steps: list[tuple[str, dict[str, Any]]] = [
+        ("chapter: Q(Vg) escorting, Q(Va) away", {}),
+        ("+ hover at the station's floor Q(v_mp)", {"hover_rate_kg_s": hover}),
+        ("+ escort at Q(cruise)", {"hover_rate_kg_s": hover, "escort_rate_kg_s": cruise}),
+        ("+ escort at the flown rate", {"hover_rate_kg_s": hover,
+                                        "escort_rate_kg_s": flown.escort_rate_kg_s}),
+        ("+ the convoy's late arrival", {"hover_rate_kg_s": hover, "end_lag_s": lag,
+                                         "escort_rate_kg_s": flown.escort_rate_kg_s}),
+    ]
+    ladder = []
+    for name, kw in steps:
+        ms = ModelScenario.from_scenario(sc, start_fuel_kg=base.start_fuel_kg, **kw)
+        out = play(ms, "chapter")
+        ladder.append({"step": name, "ratio": out.max_fuel_kg / fast.max_fuel_kg})
+    st = ModelState(base)
+    dec = st.advance()
+    return {
+        "seed": seed, "uavs": uavs, "ladder": ladder,
+        "formed_fuel_kg": [flown.formed_fuel_kg[i] for i in ids],
+        "model_first_t_s": [] if dec is None else [float(x) for x in dec.round_trip_times_s],
+        "fast_first_t_s": [flown.first_times_s.get(i, math.nan) for i in ids],
+        "fast_first_uav": flown.first_uav,
+        "model_first_uav": "" if dec is None or dec.chosen_uav is None else ids[dec.chosen_uav],
+    }

@@ -137,3 +137,20 @@ def test_one_fast_run_measured_and_predicted_by_the_flown_model() -> None:
     with pytest.raises(ValueError, match="unknown model variant"):
         model_scenario(sc, flown, "nope")
     assert dataclasses.replace(fs).q_escort_kg_s == fs.q_escort_kg_s
+
+
+def test_the_cause_ladder_moves_the_way_each_cause_says() -> None:
+    """A 16-threat, 3-UAV scenario: the hover at the floor lowers the model's fuel, the escort
+    at Q(cruise) and at the flown rate raise it, the late end too; at the first decision the
+    model's escorts share one T_i (they sit on the convoy), the station's do not."""
+    from gcs.evaluation.modelcheck import cause_ladder
+
+    r = cause_ladder((1, 3))
+    ratio = [step["ratio"] for step in r["ladder"]]
+    assert len(ratio) == 5
+    assert ratio[1] < ratio[0] and ratio[1] < ratio[2] < ratio[3] < ratio[4]
+    assert abs(ratio[4] - 1) <= 0.05 < abs(ratio[0] - 1)
+    model_t, fast_t = r["model_first_t_s"], r["fast_first_t_s"]
+    assert len(model_t) == len(fast_t) == 3
+    assert max(model_t) - min(model_t) < 1e-9
+    assert max(fast_t) - min(fast_t) > 0.1
