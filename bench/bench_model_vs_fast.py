@@ -101,3 +101,56 @@ def causes(args: argparse.Namespace) -> None:
         model_t = ", ".join(f"{t:.2f}" for t in r["model_first_t_s"])
         print(f"| {r['seed']} | {r['uavs']} | {ratios} | {fast_t} ({r['fast_first_uav']}) | "
               f"{model_t} ({r['model_first_uav']}) |")
+
+
+def calibrated(rows: list[dict[str, Any]], calibration_seeds: int) -> str:
+    """Out of sample: the escort's fuel rate (as a factor on Q(Vg)) and the convoy's late
+    arrival, medians per team size over the rows of seeds < ``calibration_seeds``, fed to the
+    model of every other row (no quantity of that row's own fast run but its formation fuel)."""
+    from gcs.evaluation.model import ModelScenario, play
+    from gcs.evaluation.scenarios import random_scenario
+
+    out = ["| UAVs | calibrated on (runs) | escort rate / Q(Vg) | convoy late by, s | evaluated "
+           "runs | model max fuel / fast: median | min | max | within 5 % |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    for uavs in sorted({r["uavs"] for r in rows}):
+        cal = [r for r in rows if r["uavs"] == uavs and r["seed"] < calibration_seeds]
+        ev = [r for r in rows if r["uavs"] == uavs and r["seed"] >= calibration_seeds]
+        if not cal or not ev:
+            continue
+        factor = statistics.median(r["fast"]["escort_rate_kg_s"] / r["chapter"]["q_escort_kg_s"]
+                                   for r in cal)
+        lag = statistics.median(r["flown"]["end_lag_s"] for r in cal)
+        ratio = []
+        for r in ev:
+            sc = random_scenario(r["seed"], uavs)
+            ms = ModelScenario.from_scenario(
+                sc, start_fuel_kg=r["formed_fuel_kg"], end_lag_s=lag,
+                escort_rate_kg_s=factor * r["chapter"]["q_escort_kg_s"],
+                hover_rate_kg_s=r["flown"]["q_hover_kg_s"])
+            ratio.append(play(ms, "chapter").max_fuel_kg / r["fast"]["max_fuel_kg"])
+        within = sum(abs(x - 1) <= 0.05 for x in ratio)
+        out.append(f"| {uavs} | seeds < {calibration_seeds} ({len(cal)}) | {factor:.4f} | "
+                   f"{lag:.2f} | {len(ev)} | {statistics.median(ratio):.4f} | {min(ratio):.4f} | "
+                   f"{max(ratio):.4f} | {within}/{len(ev)} |")
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description="tables of saved --compare rows")
+    ap.add_argument("rows", help="the --json file of a --compare run")
+    ap.add_argument("--calibrate-seeds", type=int, default=0, metavar="N",
+                    help="also: calibrate on seeds < N, predict the others")
+    args = ap.parse_args(argv)
+    from pathlib import Path
+
+    rows = json.loads(Path(args.rows).read_text(encoding="utf-8"))
+    print(summary(rows))
+    if args.calibrate_seeds:
+        print()
+        print(calibrated(rows, args.calibrate_seeds))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -38,6 +38,17 @@ bounds on ``A_j``:
 c_j + max(0, W - sum_j (c_j - b_j))``.  The largest fuel is at least the largest per-UAV bound and
 at least the team's mean; a node is pruned when that is no lower than the incumbent's (to a
 relative ``1e-12``, the floating-point noise of summing the same fuel in another order).
+
+**A hover rate of its own** (``ModelScenario.hover_rate_kg_s``, ``Q_h``; the chapter's model has
+``Q_h = Q(Va)`` and the terms below reduce to the ones above).  Split the time away into travel
+and hover: fuel is ``f_j + Q(Vg) (T_end - t) + (Q(Va) - Q(Vg)) Trav_j + (Q_h - Q(Vg)) Hov_j``.
+With as many uninspected as the incumbent every open threat is hovered over, so the team's
+hover still to come is known exactly, ``H = tau * open + sum_j h_j`` (``h_j = min(tau, b_j)``, the
+present inspection's hover left), and ``sum_j Trav_j >= sum_j A_j - H``: the mean bound is exact
+for any ``Q_h``.  Per UAV, ``Trav_j >= c_j - h_j`` and ``Hov_j >= h_j``; when ``Q_h < Q(Vg)``
+(hovering cheaper than escorting, as the station charges a copter) a UAV may also fly every open
+threat's hover, so ``(Q_h - Q(Vg)) tau * open`` is added to its bound.  ``T_end`` is at least
+``end_s`` (the arrival plus ``end_lag_s``).
 """
 
 from __future__ import annotations

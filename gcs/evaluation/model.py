@@ -29,6 +29,12 @@ What the model leaves out on purpose (the chapter's model does): turn radius and
 weaving (an escort is at the convoy and burns ``Q(Vg)``), take-off and joining (the team starts
 formed at the route's start with ``start_fuel_kg``), the station's re-plan of the route around a
 threat it lost (the convoy keeps the route), and the tick.
+
+To predict the station (:mod:`gcs.evaluation.modelcheck`) the fuel can be charged as the
+station flies it, without changing any decision (those keep the planner's own ``Q(Vg)`` and
+``Q(Va)``): ``escort_rate_kg_s`` for an escort (the station's escorts weave at cruise speed and
+more), ``hover_rate_kg_s`` over a threat (the station charges a hovering copter at its
+minimum-power floor), and ``end_lag_s`` (the station's convoy arrives later).
 """
 
 from __future__ import annotations
