@@ -38,6 +38,17 @@ bounds on ``A_j``:
 c_j + max(0, W - sum_j (c_j - b_j))``.  The largest fuel is at least the largest per-UAV bound and
 at least the team's mean; a node is pruned when that is no lower than the incumbent's (to a
 relative ``1e-12``, the floating-point noise of summing the same fuel in another order).
+
+**A hover rate of its own** (``ModelScenario.hover_rate_kg_s``, ``Q_h``; the chapter's model has
+``Q_h = Q(Va)`` and the terms below reduce to the ones above).  Split the time away into travel
+and hover: fuel is ``f_j + Q(Vg) (T_end - t) + (Q(Va) - Q(Vg)) Trav_j + (Q_h - Q(Vg)) Hov_j``.
+With as many uninspected as the incumbent every open threat is hovered over, so the team's
+hover still to come is known exactly, ``H = tau * open + sum_j h_j`` (``h_j = min(tau, b_j)``, the
+present inspection's hover left), and ``sum_j Trav_j >= sum_j A_j - H``: the mean bound is exact
+for any ``Q_h``.  Per UAV, ``Trav_j >= c_j - h_j`` and ``Hov_j >= h_j``; when ``Q_h < Q(Vg)``
+(hovering cheaper than escorting, as the station charges a copter) a UAV may also fly every open
+threat's hover, so ``(Q_h - Q(Vg)) tau * open`` is added to its bound.  ``T_end`` is at least
+``end_s`` (the arrival plus ``end_lag_s``).
 """
 
 from __future__ import annotations
@@ -123,19 +134,24 @@ class _Bound:
         returning = sum(u.role == RET for u in st.uavs)
         if returning and entries:  # a returning UAV may start its next trip next to a threat
             work -= sum(sorted(entries)[-returning:])
-        qa, qg = s.q_dispatch_kg_s, s.q_escort_kg_s
+        qa, qg, qh = s.q_dispatch_kg_s, s.q_escort_kg_s, s.q_hover_kg_s
         t = st.t
         if lost != inc_uninspected or qa < qg:
             return lost, -math.inf
-        t_lb = s.arrival_s
+        t_lb = s.end_s
         for u in st.uavs:
             if u.role in (DIS, INS):
                 t_lb = max(t_lb, u.busy_until_s)
         horizon = t_lb - t
+        tau = s.inspection_time_s
+        # hovers still to come, all of them flown (same uninspected count): the open threats'
+        hover_sum = tau * len(entries)
+        future_hover = min(0.0, qh - qg) * hover_sum  # a UAV may fly all of them (if qh < qg)
         per_uav, commit_sum, slack_sum = [], 0.0, 0.0
         if fuel is None:
             fuel = [st.fuel_at(u, t) for u in st.uavs]
         for u, f in zip(st.uavs, fuel, strict=True):
+            h = 0.0  # its present hover still to fly
             if u.role == ESC:
                 c = b = 0.0
             elif u.role == RET:
@@ -143,12 +159,15 @@ class _Bound:
             else:
                 b = u.busy_until_s - t
                 c = min(b + self.offset_s[u.threat], horizon)
-            base = f + qg * horizon
-            per_uav.append(base + (qa - qg) * c)
+                h = min(tau, b)
+            hover_sum += h
+            base = f + qg * horizon + (qh - qg) * h + future_hover
+            per_uav.append(base + (qa - qg) * (c - h))
             commit_sum += c
             slack_sum += c - b
-        extra = commit_sum + max(0.0, work - slack_sum)
-        mean = (sum(per_uav) - (qa - qg) * commit_sum + (qa - qg) * extra) / len(per_uav)
+        extra = commit_sum + max(0.0, work - slack_sum)  # <= the team's time away, hovers in
+        mean = (sum(f for f in fuel) + len(fuel) * qg * horizon + (qa - qg) * (extra - hover_sum)
+                + (qh - qg) * hover_sum) / len(per_uav)
         if per_uav_only is not None:
             return per_uav[per_uav_only]
         if mean_only:
