@@ -32,6 +32,7 @@ nav:
       - Scenarios and gcs run: scenarios.md
       - Fixed-wing teams (ArduPlane): fixed-wing.md
       - Plane dispatch times: plane-dispatch-times.md
+      - "Plane dispatch times, flown": plane-flown-times.md
       - "Plane operations: end of mission, rover speed": plane-ops.md
   - The planner: planner.md
   - Simulators:
