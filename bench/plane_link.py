@@ -202,25 +202,36 @@ def _free_port() -> int:
 @contextlib.contextmanager
 def start_backend(backend: str, speedup: float, workdir: pathlib.Path) -> Iterator[int]:
     """Start one plane; yields its TCP port; stops it (its whole process group) on exit."""
-    home_arg = ",".join(f"{x:g}" for x in HOME)
+    with start_one("plane", backend, speedup, workdir, HOME) as port:
+        yield port
+
+
+@contextlib.contextmanager
+def start_one(kind: str, backend: str, speedup: float, workdir: pathlib.Path,
+              home: tuple[float, float, float, float], log: bool = True) -> Iterator[int]:
+    """Start one vehicle of ``kind`` ("plane" or "rover") on the built-in simulator or
+    real ArduPilot SITL (``ARDUPILOT_SITL_BIN``, inside a namespace); yields its TCP port;
+    stops its whole process group on exit.  ``log``: its output in ``workdir/BACKEND.log``."""
+    home_arg = ",".join(f"{x:g}" for x in home)
     if backend == "builtin":
         port = _free_port()
-        argv = [sys.executable, "-m", "sitl", "--vehicles", "plane:1", f"--home={home_arg}",
+        argv = [sys.executable, "-m", "sitl", "--vehicles", f"{kind}:1", f"--home={home_arg}",
                 "--speedup", f"{speedup:g}", "--tcp-base-port", str(port),
                 "--udp-base-port", "0"]
     elif backend == "ardupilot":
         sitl_bin = pathlib.Path(os.environ.get("ARDUPILOT_SITL_BIN", ""))
         defaults = pathlib.Path(os.environ.get("ARDUPILOT_SITL_DEFAULTS", str(sitl_bin)))
+        binary = {"plane": "arduplane", "rover": "ardurover"}[kind]
         port = TCP_PORT
-        argv = [str(sitl_bin / "arduplane"), "-I", "0", "--model", "plane", "--home", home_arg,
+        argv = [str(sitl_bin / binary), "-I", "0", "--model", kind, "--home", home_arg,
                 "--speedup", f"{speedup:g}", "--sysid", "1", "-w"]
-        if (defaults / "plane.parm").is_file():
-            argv += ["--defaults", str(defaults / "plane.parm")]
+        if (defaults / f"{kind}.parm").is_file():
+            argv += ["--defaults", str(defaults / f"{kind}.parm")]
     else:
         raise ValueError(f"unknown backend {backend!r}: give builtin or ardupilot")
     workdir.mkdir(parents=True, exist_ok=True)
-    with open(workdir / f"{backend}.log", "wb") as log:
-        proc = subprocess.Popen(argv, cwd=workdir, stdin=subprocess.DEVNULL, stdout=log,
+    with open(workdir / f"{backend}.log", "wb") if log else open(os.devnull, "wb") as out:
+        proc = subprocess.Popen(argv, cwd=workdir, stdin=subprocess.DEVNULL, stdout=out,
                                 stderr=subprocess.STDOUT, start_new_session=True)
     try:
         yield port

@@ -19,10 +19,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
-import signal
-import socket
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -33,8 +30,9 @@ from typing import Any
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
+from bench.plane_link import start_one
+
 HOME = (-35.363261, 149.165230, 584.0, 0.0)
-REAL_PORT = 5760
 CASES: list[tuple[str, float | None, float | None]] = [  # label, mission item, command
     ("no speed (WP_SPEED)", None, None),
     ("mission DO_CHANGE_SPEED 9", 9.0, None),
@@ -51,36 +49,8 @@ LEG_M = 20000.0  # the mission's waypoints, north and south of home
 @contextlib.contextmanager
 def start(backend: str, speedup: float, workdir: Path) -> Iterator[int]:
     """Start one rover; yields its TCP port; stops its process group on exit."""
-    home = ",".join(f"{x:g}" for x in HOME)
-    if backend == "builtin":
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            port = int(s.getsockname()[1])
-        argv = [sys.executable, "-m", "sitl", "--vehicles", "rover:1", f"--home={home}",
-                "--speedup", f"{speedup:g}", "--tcp-base-port", str(port),
-                "--udp-base-port", "0"]
-    else:
-        sitl_bin = Path(os.environ["ARDUPILOT_SITL_BIN"])
-        defaults = Path(os.environ.get("ARDUPILOT_SITL_DEFAULTS", str(sitl_bin)))
-        port = REAL_PORT
-        argv = [str(sitl_bin / "ardurover"), "-I", "0", "--model", "rover", "--home", home,
-                "--speedup", f"{speedup:g}", "--sysid", "1", "-w"]
-        if (defaults / "rover.parm").is_file():
-            argv += ["--defaults", str(defaults / "rover.parm")]
-    proc = subprocess.Popen(argv, cwd=workdir, stdin=subprocess.DEVNULL,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
-    try:
+    with start_one("rover", backend, speedup, workdir, HOME, log=False) as port:
         yield port
-    finally:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
 
 
 class Rover:
