@@ -21,6 +21,7 @@ from collections.abc import AsyncIterator, Sequence
 
 from gcs.errors import CommandRejected, ConnectionFailed, LinkLost, VehicleTimeout
 from gcs.geo import EnuPoint
+from gcs.vehicles.ardupilot import LAND_APPROACH_ALT_M, LAND_APPROACH_M  # its landing sequence
 from gcs.vehicles.base import (
     FlightLimits,
     LoiterSetpoint,
@@ -35,8 +36,6 @@ from sitl.spec import VehicleType
 WAYPOINT_ACCEPT_M = 2.0  # a rover's mission item counts as reached within this distance
 AIRBORNE_FRACTION = 0.9  # take-off returns once this share of the altitude is reached
 PHYSICS_DT_S = 0.02  # the built-in simulator's physics step (sitl.world: 50 Hz)
-LAND_APPROACH_M = 400.0  # as gcs.vehicles.ardupilot's landing sequence
-LAND_APPROACH_ALT_M = 40.0
 LAND_SHORT_M = 45.0  # ArduPlane touches down this far short of the land point (measured)
 
 
