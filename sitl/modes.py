@@ -84,6 +84,9 @@ class Behaviour:
     commands: ClassVar[dict[int, CommandHandler]] = {}
     mode_targets: ClassVar[dict[int, ModeTarget]] = {}  # mode -> target; others: fallback
     battery_actions: ClassVar[dict[int, int]] = {}  # BATT_FS_CRT_ACT value -> mode
+    # DO_CHANGE_SPEED above max_speed_m_s: refused (FAILED), or taken and driven at the most
+    # the vehicle can (ArduRover)
+    speed_above_max_taken: ClassVar[bool] = False
 
     def __init__(self) -> None:
         self.flying = False
@@ -215,8 +218,12 @@ class Behaviour:
         speed = cmd.params[1]
         if speed == -1 or speed == -2:
             return ACCEPTED  # "no change" / "return to default"
-        if not 0 < speed <= self.max_speed_m_s(v):
+        if not (math.isfinite(speed) and speed > 0):
             return FAILED
+        if speed > self.max_speed_m_s(v):
+            if not self.speed_above_max_taken:
+                return FAILED
+            speed = self.max_speed_m_s(v)
         self.speed_m_s = speed
         if isinstance(self.guided, physics.GoTo):  # applies to the leg being flown, too
             self.guided = replace(self.guided, speed_m_s=speed)

@@ -60,6 +60,9 @@ class RoverBehaviour(Behaviour):
     auto_mode = AUTO
     guided_mode = GUIDED
     battery_actions: ClassVar[dict[int, int]] = {1: RTL, 2: HOLD, 3: SMART_RTL}
+    # any positive DO_CHANGE_SPEED is ACCEPTED (measured with 15, 30 and 50 m/s in AUTO) and
+    # driven up to what the vehicle can (SITL's rover: 20 m/s at full throttle)
+    speed_above_max_taken: ClassVar[bool] = True
 
     def __init__(self) -> None:
         super().__init__()
@@ -154,24 +157,11 @@ class RoverBehaviour(Behaviour):
         self.guided = target
         return ACCEPTED
 
-    def cmd_change_speed_rover(self, v: SimVehicle, cmd: Command) -> int:
-        """ArduRover takes any positive speed (ACCEPTED, measured with 15, 30 and 50 m/s in AUTO)
-        and drives at it up to what the vehicle can (SITL's rover: 20 m/s at full throttle)."""
-        speed = cmd.params[1]
-        if speed == -1 or speed == -2:
-            return ACCEPTED  # "no change" / "return to default"
-        if not (math.isfinite(speed) and speed > 0):
-            return FAILED
-        self.speed_m_s = min(speed, self.max_speed_m_s(v))
-        if isinstance(self.guided, physics.GoTo):  # applies to the leg being driven, too
-            self.guided = replace(self.guided, speed_m_s=self.speed_m_s)
-        return ACCEPTED
-
     commands: ClassVar[dict[int, CommandHandler]] = {
         mav.MAV_CMD_DO_REPOSITION: cmd_reposition,
         mav.MAV_CMD_NAV_RETURN_TO_LAUNCH: _set_mode_to(RTL),
         mav.MAV_CMD_NAV_LOITER_UNLIM: _set_mode_to(LOITER),
-        mav.MAV_CMD_DO_CHANGE_SPEED: cmd_change_speed_rover,
+        mav.MAV_CMD_DO_CHANGE_SPEED: Behaviour.cmd_change_speed,
         mav.MAV_CMD_MISSION_START: Behaviour.cmd_mission_start,
         mav.MAV_CMD_DO_PAUSE_CONTINUE: Behaviour.cmd_pause_continue,
     }
