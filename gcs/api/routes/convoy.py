@@ -10,7 +10,8 @@ from fastapi import APIRouter, Path
 from gcs.api.deps import FacadeDep, ReadAuth, ViewDep, WriteAuth
 from gcs.api.errors import Conflict, NotFound
 from gcs.api.schemas import ConvoyPublic, PositionCreate, RoutePublic, WaypointCreate
-from gcs.api.views import JsonBody, convoy_view, route_view
+from gcs.api.views import JsonBody, SnapshotView, convoy_view, route_view
+from gcs.station.state import ConvoyState
 
 router = APIRouter(prefix="/api/convoy", tags=["convoy"])
 Index = Annotated[int, Path(ge=0, le=10_000, description="0-based waypoint index")]
@@ -20,10 +21,7 @@ RoverId = Annotated[str, Path(min_length=1, max_length=100)]
 @router.get("", response_model=ConvoyPublic, dependencies=[ReadAuth],
             summary="The convoy: position, speed, route with progress")
 async def get_convoy(facade: FacadeDep, view: ViewDep) -> JsonBody:
-    cv = facade.snapshot().convoy
-    cs = view.geo.coords([cv.position, *cv.route, *cv.original_route])
-    n = len(cv.route)
-    return JsonBody(convoy_view(cv, cs[0], cs[1:1 + n], cs[1 + n:]))
+    return _convoy_body(facade.snapshot().convoy, view)
 
 
 @router.get("/route", response_model=RoutePublic, dependencies=[ReadAuth],
@@ -69,7 +67,10 @@ async def release_rover(rover_id: RoverId, facade: FacadeDep, view: ViewDep) -> 
     if rover_id not in cv.taken_over:
         raise Conflict(f"the rover {rover_id} is not taken over; only a vehicle whose mode was "
                        "changed from outside can be released")
-    cv = (await facade.release_uav(rover_id)).convoy
+    return _convoy_body((await facade.release_uav(rover_id)).convoy, view)
+
+
+def _convoy_body(cv: ConvoyState, view: SnapshotView) -> JsonBody:
     cs = view.geo.coords([cv.position, *cv.route, *cv.original_route])
     n = len(cv.route)
     return JsonBody(convoy_view(cv, cs[0], cs[1:1 + n], cs[1 + n:]))
