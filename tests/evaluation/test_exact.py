@@ -7,15 +7,16 @@ import math
 import pytest
 
 from gcs.evaluation.exact import (
-    _Bound,
     branch_and_bound,
     brute_force,
     continue_with,
     optimum_to_go,
     solve,
 )
-from gcs.evaluation.model import LOST, PENDING, RULES, ModelScenario, ModelState, play
+from gcs.evaluation.model import RULES, ModelScenario, ModelState, play
 from gcs.evaluation.scenarios import random_scenario
+
+from .bounds import assert_bound_below_runs
 
 
 def _small(seed: int, uavs: int, threats: int) -> ModelScenario:
@@ -53,24 +54,7 @@ def test_the_bound_never_exceeds_what_a_run_reaches() -> None:
     """Along the chapter's run and the optimum's, at every decision the bound (given the final
     uninspected count) is at most the final max fuel: it is a lower bound."""
     for seed, uavs in ((11, 2), (12, 3)):
-        s = ModelScenario.from_scenario(random_scenario(seed, uavs))
-        bound = _Bound(s)
-        opt = solve(s)
-        for script in (list(play(s, "chapter").assignments), list(opt.outcome.assignments)):
-            final = play(s, script)
-            st = ModelState(s)
-            k = 0
-            while st.advance() is not None:
-                lost, fuel_lb = bound.lower_bound(st, final.uninspected)
-                assert lost <= final.uninspected
-                assert fuel_lb <= final.max_fuel_kg * (1 + 1e-12)
-                # and the per-label form used by the search gives the same number
-                fuel = tuple(st.fuel_at(u, st.t) for u in st.uavs)
-                assert bound.for_config(st, final.uninspected)(fuel)[1] == pytest.approx(
-                    fuel_lb, rel=1e-12)
-                st.choose(script[k])
-                k += 1
-            assert sum(x in (LOST, PENDING) for x in st.states) <= final.uninspected
+        assert_bound_below_runs(ModelScenario.from_scenario(random_scenario(seed, uavs)))
 
 
 def test_optimum_to_go_is_consistent_with_the_optimum() -> None:

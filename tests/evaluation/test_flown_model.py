@@ -9,13 +9,15 @@ import math
 import numpy as np
 import pytest
 
-from gcs.evaluation.exact import _Bound, branch_and_bound, brute_force, solve
-from gcs.evaluation.model import LOST, PENDING, ModelScenario, ModelState, play
+from gcs.evaluation.exact import branch_and_bound, brute_force, solve
+from gcs.evaluation.model import ModelScenario, play
 from gcs.evaluation.modelcheck import fast_run, model_scenario, relabelled_difference
 from gcs.evaluation.scenarios import random_scenario
 from gcs.planner.fuel import DragPolarFuelModel
 from gcs.planner.route import Route
 from gcs.station.config import config_from_scenario
+
+from .bounds import assert_bound_below_runs
 
 QE, QH = 1.6e-6, 1.25e-6  # the station's escort and hover rates, about (docs/evaluation.md)
 
@@ -81,20 +83,7 @@ def test_the_bound_with_hover_below_escort_never_exceeds_a_run() -> None:
     max fuel at every decision of the chapter's run and of the optimum's."""
     s = ModelScenario.from_scenario(random_scenario(12, 3), escort_rate_kg_s=QE,
                                     hover_rate_kg_s=QH, end_lag_s=10.0)
-    bound, opt = _Bound(s), solve(s)
-    for script in (list(play(s, "chapter").assignments), list(opt.outcome.assignments)):
-        final = play(s, script)
-        assert final.key >= opt.outcome.key
-        st, k = ModelState(s), 0
-        while st.advance() is not None:
-            lost, fuel_lb = bound.lower_bound(st, final.uninspected)
-            assert lost <= final.uninspected and fuel_lb <= final.max_fuel_kg * (1 + 1e-12)
-            fuel = tuple(st.fuel_at(u, st.t) for u in st.uavs)
-            assert bound.for_config(st, final.uninspected)(fuel)[1] == pytest.approx(
-                fuel_lb, rel=1e-12)
-            st.choose(script[k])
-            k += 1
-        assert sum(x in (LOST, PENDING) for x in st.states) <= final.uninspected
+    assert_bound_below_runs(s)
 
 
 def test_relabelled_difference() -> None:
