@@ -293,7 +293,8 @@ def main(argv: list[str] | None = None) -> int:
                         choices=[plane_guidance.MATCHED, plane_guidance.NEAREST],
                         help="how a fresh static schedule is started (compare both)")
     parser.add_argument("--keep", type=Path, default=None,
-                        help="keep each run's report in KEEP/<scenario>-<backend>-<run>")
+                        help="keep each run's report in "
+                        "KEEP/<scenario>-<backend>-<method>-<formation>-<run>")
     args = parser.parse_args(argv)
     backends = list(args.backends)
     if "ardupilot" in backends and not os.environ.get("ARDUPILOT_SITL_BIN"):
